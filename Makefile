@@ -1,0 +1,27 @@
+# Both targets set everything up from a fresh clone: they create or refresh .venv/.
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+JOBS ?= 2
+
+.PHONY: demo test bench clean
+
+$(PY):
+	python3 -m venv $(VENV)
+
+$(STAMP): $(PY) setup.py constraints.txt
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -c constraints.txt -e '.[ros,test]'
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/ar-tracking demo --out out
+
+test: $(STAMP)
+	$(PY) -m pytest -n $(JOBS) test
+
+bench: $(STAMP)
+	$(PY) bench/run.py
+
+clean:
+	rm -rf $(VENV) out build *.egg-info

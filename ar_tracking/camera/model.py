@@ -1,0 +1,178 @@
+"""Pinhole camera with OpenCV distortion, as sensor_msgs/CameraInfo describes it.
+
+Pixel convention everywhere in ar_tracking: OpenCV's, the centre of the top-left pixel
+is (0, 0), u to the right, v down. The camera frame is the optical frame of REP 103:
+x right, y down, z forward.
+"""
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import cv2
+import numpy as np
+import yaml
+
+from ar_tracking.errors import ArTrackingError
+
+DISTORTION_MODELS = ('plumb_bob', 'rational_polynomial', 'equidistant')
+
+
+class CameraModelError(ArTrackingError):
+    """A camera model or calibration file that cannot be used, with the reason."""
+
+
+@dataclass
+class CameraModel:
+    width: int
+    height: int
+    K: np.ndarray
+    D: np.ndarray = field(default_factory=lambda: np.zeros(5))
+    distortion_model: str = 'plumb_bob'
+    R: np.ndarray = field(default_factory=lambda: np.eye(3))
+    P: np.ndarray | None = None
+    camera_name: str = 'camera'
+    binning_x: int = 0
+    binning_y: int = 0
+    # (x_offset, y_offset, height, width, do_rectify), as in CameraInfo.roi
+    roi: tuple = (0, 0, 0, 0, False)
+
+    def __post_init__(self):
+        self.K = np.asarray(self.K, dtype=float).reshape(3, 3)
+        self.D = np.asarray(self.D, dtype=float).reshape(-1)
+        self.R = np.asarray(self.R, dtype=float).reshape(3, 3)
+        if self.P is None:
+            self.P = np.hstack([self.K, np.zeros((3, 1))])
+        self.P = np.asarray(self.P, dtype=float).reshape(3, 4)
+
+    @classmethod
+    def from_intrinsics(cls, width, height, fx, fy, cx, cy, D=(0, 0, 0, 0, 0), **kwargs):
+        K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+        return cls(width=int(width), height=int(height), K=K, D=np.asarray(D, float), **kwargs)
+
+    @property
+    def fx(self) -> float:
+        return float(self.K[0, 0])
+
+    @property
+    def fy(self) -> float:
+        return float(self.K[1, 1])
+
+    @property
+    def cx(self) -> float:
+        return float(self.K[0, 2])
+
+    @property
+    def cy(self) -> float:
+        return float(self.K[1, 2])
+
+    @property
+    def is_calibrated(self) -> bool:
+        """False for the all-zero K an uncalibrated driver publishes."""
+        return bool(np.all(np.isfinite(self.K)) and self.K[0, 0] > 0 and self.K[1, 1] > 0)
+
+    def validate(self) -> 'CameraModel':
+        """Raise CameraModelError saying what is wrong; return self when usable."""
+        if self.width <= 0 or self.height <= 0:
+            raise CameraModelError(f'camera {self.camera_name!r}: image size {self.width}x{self.height} is not positive')
+        if not (np.all(np.isfinite(self.K)) and np.all(np.isfinite(self.D))):
+            raise CameraModelError(f'camera {self.camera_name!r}: K or D holds NaN or Inf')
+        if self.K[0, 0] <= 0 or self.K[1, 1] <= 0:
+            raise CameraModelError(
+                f'camera {self.camera_name!r}: focal length fx={self.K[0, 0]:g}, fy={self.K[1, 1]:g} is not positive '
+                '(an uncalibrated camera_info has K = 0)')
+        if self.distortion_model not in DISTORTION_MODELS:
+            raise CameraModelError(
+                f'camera {self.camera_name!r}: distortion model {self.distortion_model!r} is not one of {DISTORTION_MODELS}')
+        if self.distortion_model == 'equidistant' and self.D.size != 4:
+            raise CameraModelError(f'camera {self.camera_name!r}: equidistant needs 4 coefficients, got {self.D.size}')
+        return self
+
+    def project(self, points_camera: np.ndarray) -> np.ndarray:
+        """Project (N, 3) points in the optical frame to (N, 2) distorted pixels."""
+        pts = np.asarray(points_camera, dtype=np.float64).reshape(-1, 1, 3)
+        if pts.shape[0] == 0:
+            return np.zeros((0, 2))
+        zero = np.zeros(3)
+        if self.distortion_model == 'equidistant':
+            uv, _ = cv2.fisheye.projectPoints(pts, zero, zero, self.K, self.D)
+        else:
+            uv, _ = cv2.projectPoints(pts, zero, zero, self.K, self.D)
+        return uv.reshape(-1, 2)
+
+    def undistort_pixels(self, pixels: np.ndarray) -> np.ndarray:
+        """Distorted pixels to ideal (undistorted) pixels of the same K."""
+        pts = np.asarray(pixels, dtype=np.float64).reshape(-1, 1, 2)
+        if self.distortion_model == 'equidistant':
+            out = cv2.fisheye.undistortPoints(pts, self.K, self.D, P=self.K)
+        else:
+            out = cv2.undistortPoints(pts, self.K, self.D, P=self.K)
+        return out.reshape(-1, 2)
+
+    def rectify_maps(self):
+        """cv2.remap maps from the raw image to the rectified one (R and P of the model)."""
+        size = (self.width, self.height)
+        if self.distortion_model == 'equidistant':
+            return cv2.fisheye.initUndistortRectifyMap(self.K, self.D, self.R, self.P[:, :3], size, cv2.CV_16SC2)
+        return cv2.initUndistortRectifyMap(self.K, self.D, self.R, self.P[:, :3], size, cv2.CV_16SC2)
+
+    def rectified(self) -> 'CameraModel':
+        """The model of the rectified image: P's intrinsics, no distortion."""
+        return replace(self, K=self.P[:, :3].copy(), D=np.zeros(5 if self.distortion_model != 'equidistant' else 4),
+                       distortion_model='plumb_bob', R=np.eye(3))
+
+
+def load_camera_yaml(path) -> CameraModel:
+    """Read the ROS calibration YAML (camera_calibration / camera_info_manager format)."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise CameraModelError(f'{path}: cannot read camera calibration ({exc.strerror})') from exc
+    except yaml.YAMLError as exc:
+        raise CameraModelError(f'{path}: not valid YAML ({exc})') from exc
+    if not isinstance(data, dict):
+        raise CameraModelError(f'{path}: expected a mapping with image_width, camera_matrix, ...')
+
+    def matrix(key, shape, required=True):
+        entry = data.get(key)
+        if entry is None:
+            if required:
+                raise CameraModelError(f'{path}: missing key {key!r}')
+            return None
+        try:
+            values = np.asarray(entry['data'], dtype=float)
+        except (TypeError, KeyError, ValueError) as exc:
+            raise CameraModelError(f'{path}: {key!r} needs a numeric "data" list') from exc
+        if shape is not None and values.size != int(np.prod(shape)):
+            raise CameraModelError(f'{path}: {key!r} has {values.size} values, expected {int(np.prod(shape))}')
+        return values.reshape(shape) if shape is not None else values
+
+    for key in ('image_width', 'image_height'):
+        if not isinstance(data.get(key), int):
+            raise CameraModelError(f'{path}: missing or non-integer {key!r}')
+    model = CameraModel(
+        width=data['image_width'], height=data['image_height'],
+        K=matrix('camera_matrix', (3, 3)),
+        D=matrix('distortion_coefficients', None, required=False) if data.get('distortion_coefficients') else np.zeros(5),
+        distortion_model=data.get('distortion_model', 'plumb_bob'),
+        R=matrix('rectification_matrix', (3, 3), required=False) if data.get('rectification_matrix') else np.eye(3),
+        P=matrix('projection_matrix', (3, 4), required=False),
+        camera_name=str(data.get('camera_name', 'camera')),
+    )
+    return model.validate()
+
+
+def save_camera_yaml(model: CameraModel, path) -> None:
+    def entry(a, rows, cols):
+        return {'rows': rows, 'cols': cols, 'data': [float(x) for x in np.asarray(a).reshape(-1)]}
+
+    data = {
+        'image_width': int(model.width),
+        'image_height': int(model.height),
+        'camera_name': model.camera_name,
+        'camera_matrix': entry(model.K, 3, 3),
+        'distortion_model': model.distortion_model,
+        'distortion_coefficients': entry(model.D, 1, model.D.size),
+        'rectification_matrix': entry(model.R, 3, 3),
+        'projection_matrix': entry(model.P, 3, 4),
+    }
+    Path(path).write_text(yaml.safe_dump(data, sort_keys=False, default_flow_style=None))

@@ -1,0 +1,68 @@
+"""Entry point of `ar-tracking`: dispatches to one module per subcommand.
+
+Only the chosen subcommand's module is imported, so `ar-tracking bag info` does not pay
+for OpenCV, trimesh and rclpy start-up it does not use. Each module provides
+``add_arguments(parser)`` and ``run(args) -> int``.
+"""
+import argparse
+import importlib
+import json
+import sys
+
+from ar_tracking.errors import ArTrackingError
+
+SUBCOMMANDS = {
+    'bag': ('ar_tracking.cli.bag', 'inspect, play and record rosbag2 bags'),
+    'launch': ('ar_tracking.cli.launch', 'start a node graph described in YAML'),
+    'simulate': ('ar_tracking.cli.simulate', 'render a scenario into a rosbag2 bag with exact truth'),
+    'calibrate': ('ar_tracking.cli.calibrate', 'camera, DLT, HALCON, HIL, GPS/IMU-camera and extrinsic calibration'),
+    'detect-markers': ('ar_tracking.cli.detect_markers', 'detect square markers in images, with pose'),
+    'track-model': ('ar_tracking.cli.track_model', 'track CAD or planar-template models in images or a bag'),
+    'fuse-bag': ('ar_tracking.cli.fuse_bag', 'run the fusion filter over a bag and report the result'),
+    'evaluate': ('ar_tracking.cli.evaluate', 'trajectory error (ATE/RPE) against truth'),
+    'timing-offset': ('ar_tracking.cli.timing_offset', 'time offset between two pose streams'),
+    'augment': ('ar_tracking.cli.augment', 'render a virtual occluder into the images of a bag'),
+    'scenarios': ('ar_tracking.cli.scenarios', 'run the five approach scenarios and report errors'),
+    'demo': ('ar_tracking.cli.demo', 'replay the demo bag through the whole stack and write a report'),
+}
+
+
+def build_parser(name: str | None = None) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog='ar-tracking',
+        description='AR tracking stack for remote handling. Logs and progress go to stderr; '
+                    'with --json a subcommand prints exactly one JSON document on stdout.')
+    sub = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
+    for cmd, (module, help_text) in SUBCOMMANDS.items():
+        sub_parser = sub.add_parser(cmd, help=help_text, description=help_text)
+        if cmd == name:
+            importlib.import_module(module).add_arguments(sub_parser)
+            sub_parser.set_defaults(_module=module)
+    return parser
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    name = next((a for a in argv if not a.startswith('-')), None)
+    parser = build_parser(name if name in SUBCOMMANDS else None)
+    args = parser.parse_args(argv)
+    try:
+        return int(importlib.import_module(args._module).run(args) or 0)
+    except ArTrackingError as exc:
+        print(f'ar-tracking {args.command}: error: {exc}', file=sys.stderr)
+        return 2
+    except (FileNotFoundError, IsADirectoryError, PermissionError) as exc:
+        print(f'ar-tracking {args.command}: error: {exc.strerror}: {exc.filename}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+def print_json(document) -> None:
+    """The one JSON document a --json run prints on stdout."""
+    json.dump(document, sys.stdout, indent=2, allow_nan=False)
+    sys.stdout.write('\n')
+
+
+if __name__ == '__main__':
+    sys.exit(main())

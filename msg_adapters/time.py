@@ -1,0 +1,15 @@
+"""builtin_interfaces/Time <-> integer nanoseconds (the one time unit inside cores)."""
+from msg_adapters.factory import RCLPY
+
+
+def stamp_to_ns(stamp) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_stamp(ns: int, factory=RCLPY):
+    sec, nanosec = divmod(int(ns), 1_000_000_000)
+    return factory.new('builtin_interfaces/msg/Time', sec=sec, nanosec=nanosec)
+
+
+def make_header(stamp_ns: int, frame_id: str, factory=RCLPY):
+    return factory.new('std_msgs/msg/Header', stamp=ns_to_stamp(stamp_ns, factory), frame_id=frame_id)

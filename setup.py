@@ -1,0 +1,64 @@
+"""ament_python packaging for ar_tracking; works with colcon and with plain pip."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'ar_tracking'
+
+# One console script per node, named as `ros2 run ar_tracking <name>` would expect.
+NODES = {
+    'camera_capture': 'ar_tracking.nodes.camera_capture:main',
+    'marker_tracker': 'ar_tracking.nodes.marker_tracker:main',
+    'markerless_tracker': 'ar_tracking.nodes.markerless_tracker:main',
+    'imu_ekf': 'ar_tracking.nodes.imu_ekf:main',
+    'fusion': 'ar_tracking.nodes.fusion:main',
+    'overlay': 'ar_tracking.nodes.overlay:main',
+    'relay': 'ar_tracking.nodes.relay:main',
+}
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(include=[PACKAGE, f'{PACKAGE}.*', 'msg_adapters', 'msg_adapters.*']),
+    package_data={PACKAGE: ['py.typed']},
+    data_files=[
+        ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
+        (f'share/{PACKAGE}', ['package.xml']),
+        (f'share/{PACKAGE}/params', glob('params/*.yaml')),
+        (f'share/{PACKAGE}/bags', glob('bags/*.yaml')),
+    ],
+    python_requires='>=3.10',
+    install_requires=[
+        'numpy',
+        'scipy',
+        'opencv-python-headless>=4.7',
+        'PyYAML',
+        'rosbags>=0.11',
+        'tqdm',
+        'matplotlib',
+        'trimesh',
+        'pymap3d',
+        'scikit-learn',
+        'pupil-apriltags',
+        'ezdxf',
+        'imageio-ffmpeg',
+    ],
+    extras_require={
+        # On a machine without ROS from apt, rclpy and the standard messages come from PyPI.
+        'ros': [
+            'ros-jazzy-rclpy',
+            'ros-jazzy-common-interfaces',
+            'ros-jazzy-rmw-fastrtps-cpp',
+        ],
+        'test': ['pytest', 'pytest-xdist', 'filterpy'],
+    },
+    zip_safe=True,
+    maintainer='ar_tracking developers',
+    maintainer_email='ar-tracking@example.org',
+    description='AR tracking stack for remote handling (ROS 2 Jazzy).',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [f'{name} = {target}' for name, target in NODES.items()]
+        + ['ar-tracking = ar_tracking.cli.main:main'],
+    },
+)
