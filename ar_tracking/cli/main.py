@@ -2,7 +2,7 @@
 
 Only the chosen subcommand's module is imported, so `ar-tracking bag info` does not pay
 for OpenCV, trimesh and rclpy start-up it does not use. Each module provides
-``add_arguments(parser)`` and ``run(args) -> int``.
+``add_arguments(parser)`` and ``run(args) -> int``, or a ``SUBCOMMANDS`` table of its own.
 """
 import argparse
 import importlib
@@ -27,25 +27,40 @@ SUBCOMMANDS = {
 }
 
 
-def build_parser(name: str | None = None) -> argparse.ArgumentParser:
+def _add_lazy_subcommands(parser, table: dict, argv: list, dest: str) -> None:
+    """Add one sub-parser per entry; import and fill only the one argv names.
+
+    A module is either a leaf (``add_arguments`` + ``run``) or a group with its own
+    ``SUBCOMMANDS`` table (e.g. ``calibrate camera``), handled here the same way.
+    """
+    sub = parser.add_subparsers(dest=dest, metavar=dest.upper(), required=True)
+    positionals = [a for a in argv if not a.startswith('-')]
+    chosen = positionals[0] if positionals else None
+    for cmd, (module_name, help_text) in table.items():
+        sub_parser = sub.add_parser(cmd, help=help_text, description=help_text)
+        if cmd != chosen:
+            continue
+        module = importlib.import_module(module_name)
+        if hasattr(module, 'SUBCOMMANDS'):
+            rest = argv[argv.index(cmd) + 1:]
+            _add_lazy_subcommands(sub_parser, module.SUBCOMMANDS, rest, f'{dest}_{cmd}'.replace('-', '_'))
+        else:
+            module.add_arguments(sub_parser)
+            sub_parser.set_defaults(_module=module_name)
+
+
+def build_parser(argv: list) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog='ar-tracking',
         description='AR tracking stack for remote handling. Logs and progress go to stderr; '
                     'with --json a subcommand prints exactly one JSON document on stdout.')
-    sub = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
-    for cmd, (module, help_text) in SUBCOMMANDS.items():
-        sub_parser = sub.add_parser(cmd, help=help_text, description=help_text)
-        if cmd == name:
-            importlib.import_module(module).add_arguments(sub_parser)
-            sub_parser.set_defaults(_module=module)
+    _add_lazy_subcommands(parser, SUBCOMMANDS, argv, 'command')
     return parser
 
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    name = next((a for a in argv if not a.startswith('-')), None)
-    parser = build_parser(name if name in SUBCOMMANDS else None)
-    args = parser.parse_args(argv)
+    args = build_parser(argv).parse_args(argv)
     try:
         return int(importlib.import_module(args._module).run(args) or 0)
     except ArTrackingError as exc:
