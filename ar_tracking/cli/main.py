@@ -67,7 +67,8 @@ def main(argv=None) -> int:
         print(f'ar-tracking {args.command}: error: {exc}', file=sys.stderr)
         return 2
     except (FileNotFoundError, IsADirectoryError, PermissionError) as exc:
-        print(f'ar-tracking {args.command}: error: {exc.strerror}: {exc.filename}', file=sys.stderr)
+        reason = f'{exc.strerror}: {exc.filename}' if exc.filename else str(exc)
+        print(f'ar-tracking {args.command}: error: {reason}', file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 130

@@ -94,8 +94,10 @@ def matrix_to_rotvec(R: np.ndarray) -> np.ndarray:
 
 def rotation_angle_deg(R: np.ndarray) -> float:
     """Angle of a rotation matrix (e.g. R_est.T @ R_true), in degrees, in [0, 180]."""
+    # atan2 of sin and cos keeps precision near 0, where arccos loses half the digits.
     c = (np.trace(R) - 1.0) / 2.0
-    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+    s = 0.5 * np.linalg.norm([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    return float(np.degrees(np.arctan2(s, c)))
 
 
 def matrix_from_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:

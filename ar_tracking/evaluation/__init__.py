@@ -1,0 +1,1 @@
+"""Trajectory evaluation against truth: association, Umeyama alignment, ATE/RPE, timing offset."""

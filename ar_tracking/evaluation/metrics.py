@@ -1,0 +1,155 @@
+"""Association, alignment and error statistics, with the conventions evo uses.
+
+evo (GPL) is the reference users know, so its choices are kept: the shorter trajectory is
+matched to the nearest stamp of the longer one within ``max_dt`` (10 ms default), Umeyama
+aligns the estimate onto the truth, ATE is the translation error after alignment, and the
+standard deviation is the population one.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+from ar_tracking.evaluation.trajectory import Trajectory, TrajectoryError
+from ar_tracking.geometry import invert_transform, rotation_angle_deg, rpy_from_matrix
+
+DEFAULT_MAX_DT_NS = 10_000_000
+
+
+@dataclass
+class Association:
+    estimate: Trajectory
+    truth: Trajectory
+    excluded: int          # estimate poses with no truth within max_dt
+
+
+def associate(estimate: Trajectory, truth: Trajectory, max_dt_ns: int = DEFAULT_MAX_DT_NS,
+              offset_ns: int = 0) -> Association:
+    """Pair poses by stamp; ``offset_ns`` is added to the estimate's stamps first."""
+    if len(estimate) == 0 or len(truth) == 0:
+        raise TrajectoryError('nothing to associate: '
+                              f'{len(estimate)} estimate poses and {len(truth)} truth poses')
+    est_stamps = estimate.stamps_ns + int(offset_ns)
+    est_shorter = len(est_stamps) <= len(truth.stamps_ns)
+    short, long_ = (est_stamps, truth.stamps_ns) if est_shorter else (truth.stamps_ns, est_stamps)
+    pos = np.clip(np.searchsorted(long_, short), 1, len(long_) - 1) if len(long_) > 1 else np.zeros(len(short), int)
+    if len(long_) > 1:
+        left_closer = np.abs(short - long_[pos - 1]) <= np.abs(long_[pos] - short)
+        nearest = np.where(left_closer, pos - 1, pos)
+    else:
+        nearest = pos
+    ok = np.abs(long_[nearest] - short) <= max_dt_ns
+    short_idx, long_idx = np.flatnonzero(ok), nearest[ok]
+    est_idx, truth_idx = (short_idx, long_idx) if est_shorter else (long_idx, short_idx)
+    if len(est_idx) == 0:
+        span = lambda s: f'{s[0] * 1e-9:.3f}..{s[-1] * 1e-9:.3f} s'  # noqa: E731
+        raise TrajectoryError(f'no stamps overlap within {max_dt_ns * 1e-6:g} ms: estimate spans '
+                              f'{span(est_stamps)}, truth spans {span(truth.stamps_ns)}')
+    return Association(estimate.subset(est_idx), truth.subset(truth_idx), len(estimate) - len(est_idx))
+
+
+def umeyama(source: np.ndarray, target: np.ndarray, with_scale: bool):
+    """R, t, s minimising sum |target - (s R source + t)|^2 (Umeyama 1991), source/target (N, 3)."""
+    source, target = np.asarray(source, float), np.asarray(target, float)
+    if len(source) < 3:
+        raise TrajectoryError(f'alignment needs at least 3 pose pairs, got {len(source)}')
+    mu_s, mu_t = source.mean(axis=0), target.mean(axis=0)
+    xs, xt = source - mu_s, target - mu_t
+    sigma_s = (xs ** 2).sum() / len(source)
+    cov = xt.T @ xs / len(source)
+    U, d, Vt = np.linalg.svd(cov)
+    S = np.eye(3)
+    if np.linalg.det(U) * np.linalg.det(Vt) < 0:
+        S[2, 2] = -1.0
+    R = U @ S @ Vt
+    s = float(np.trace(np.diag(d) @ S) / sigma_s) if with_scale else 1.0
+    t = mu_t - s * R @ mu_s
+    return R, t, s
+
+
+def statistics(errors: np.ndarray) -> dict:
+    errors = np.asarray(errors, dtype=float)
+    return {'rmse': float(np.sqrt(np.mean(errors ** 2))), 'mean': float(np.mean(errors)),
+            'median': float(np.median(errors)), 'std': float(np.std(errors)),
+            'min': float(np.min(errors)), 'max': float(np.max(errors)), 'pairs': int(len(errors))}
+
+
+@dataclass
+class Evaluation:
+    ate: dict
+    rpe: dict
+    rotation_deg: dict
+    alignment: dict
+    excluded: int
+    stamps_s: np.ndarray
+    translation_error: np.ndarray      # (N, 3) estimate - truth after alignment, metres
+    rpy_error_deg: np.ndarray          # (N, 3) roll/pitch/yaw of R_truth^T R_estimate
+    scores: np.ndarray | None
+
+    def to_json(self) -> dict:
+        return {'ate': self.ate, 'rpe': self.rpe, 'rotation_deg': self.rotation_deg,
+                'alignment': self.alignment, 'excluded_unmatched': self.excluded}
+
+
+def relative_pose_errors(est_T: np.ndarray, truth_T: np.ndarray, stamps_ns: np.ndarray,
+                         delta: float, unit: str) -> np.ndarray:
+    """Translation part of (T_truth_i^-1 T_truth_j)^-1 (T_est_i^-1 T_est_j) for pairs ``delta`` apart.
+
+    ``unit``: 'frames' (index delta), 's' (time delta) or 'm' (distance travelled along the truth).
+    """
+    n = len(est_T)
+    if unit == 'frames':
+        step = max(int(delta), 1)
+        pairs = [(i, i + step) for i in range(n - step)]
+    else:
+        if unit == 's':
+            axis = stamps_ns * 1e-9
+        elif unit == 'm':
+            axis = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(truth_T[:, :3, 3], axis=0), axis=1))])
+        else:
+            raise TrajectoryError(f"RPE delta unit {unit!r} is not one of 'frames', 's', 'm'")
+        j = np.searchsorted(axis, axis + delta)
+        pairs = [(i, int(j[i])) for i in range(n) if j[i] < n]
+    errors = []
+    for i, j in pairs:
+        rel_truth = invert_transform(truth_T[i]) @ truth_T[j]
+        rel_est = invert_transform(est_T[i]) @ est_T[j]
+        errors.append(np.linalg.norm((invert_transform(rel_truth) @ rel_est)[:3, 3]))
+    return np.array(errors)
+
+
+def evaluate(estimate: Trajectory, truth: Trajectory, *, align: str = 'se3',
+             max_dt_ns: int = DEFAULT_MAX_DT_NS, rpe_delta: float = 1.0, rpe_unit: str = 'frames',
+             min_score: float | None = None) -> Evaluation:
+    """ATE/RPE of ``estimate`` against ``truth``; ``align`` is 'none', 'se3' or 'sim3'."""
+    if align not in ('none', 'se3', 'sim3'):
+        raise TrajectoryError(f"alignment {align!r} is not one of 'none', 'se3', 'sim3'")
+    pairs = associate(estimate, truth, max_dt_ns)
+    est, ref = pairs.estimate, pairs.truth
+    if min_score is not None:
+        if est.scores is None:
+            raise TrajectoryError('score filtering asked for, but the estimate has no scores')
+        keep = est.scores >= min_score
+        est, ref = est.subset(keep), ref.subset(keep)
+        if len(est) == 0:
+            raise TrajectoryError(f'no pose has a score >= {min_score}')
+    if align == 'none':
+        R, t, s = np.eye(3), np.zeros(3), 1.0
+    else:
+        R, t, s = umeyama(est.positions, ref.positions, with_scale=(align == 'sim3'))
+    est_T = est.matrices()
+    aligned = est_T.copy()
+    aligned[:, :3, :3] = R @ est_T[:, :3, :3]
+    aligned[:, :3, 3] = s * est.positions @ R.T + t
+    truth_T = ref.matrices()
+    translation_error = aligned[:, :3, 3] - ref.positions
+    rel_R = np.einsum('nji,njk->nik', truth_T[:, :3, :3], aligned[:, :3, :3])
+    angles = np.array([rotation_angle_deg(Rr) for Rr in rel_R])
+    rpy = np.degrees(np.array([rpy_from_matrix(Rr) for Rr in rel_R]))
+    rpe_errors = relative_pose_errors(aligned, truth_T, ref.stamps_ns, rpe_delta, rpe_unit)
+    rpe = statistics(rpe_errors) if len(rpe_errors) else {'pairs': 0}
+    rpe.update({'delta': rpe_delta, 'unit': rpe_unit})
+    return Evaluation(
+        ate=statistics(np.linalg.norm(translation_error, axis=1)), rpe=rpe, rotation_deg=statistics(angles),
+        alignment={'rotation': R.tolist(), 'translation': t.tolist(), 'scale': s, 'mode': align},
+        excluded=pairs.excluded, stamps_s=ref.stamps_s, translation_error=translation_error,
+        rpy_error_deg=rpy, scores=est.scores)
