@@ -8,9 +8,9 @@ standard deviation is the population one.
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from ar_tracking.evaluation.trajectory import Trajectory, TrajectoryError
-from ar_tracking.geometry import invert_transform, rotation_angle_deg, rpy_from_matrix
 
 DEFAULT_MAX_DT_NS = 10_000_000
 
@@ -90,6 +90,21 @@ class Evaluation:
                 'alignment': self.alignment, 'excluded_unmatched': self.excluded}
 
 
+def _invert_all(T: np.ndarray) -> np.ndarray:
+    Ti = np.tile(np.eye(4), (len(T), 1, 1))
+    Rt = np.transpose(T[:, :3, :3], (0, 2, 1))
+    Ti[:, :3, :3] = Rt
+    Ti[:, :3, 3] = -np.einsum('nij,nj->ni', Rt, T[:, :3, 3])
+    return Ti
+
+
+def rotation_angles_deg(R: np.ndarray) -> np.ndarray:
+    """Angles of (N, 3, 3) rotations, by atan2 (exact near zero, unlike arccos of the trace)."""
+    c = (np.trace(R, axis1=1, axis2=2) - 1.0) / 2.0
+    v = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1)
+    return np.degrees(np.arctan2(0.5 * np.linalg.norm(v, axis=1), c))
+
+
 def relative_pose_errors(est_T: np.ndarray, truth_T: np.ndarray, stamps_ns: np.ndarray,
                          delta: float, unit: str) -> np.ndarray:
     """Translation part of (T_truth_i^-1 T_truth_j)^-1 (T_est_i^-1 T_est_j) for pairs ``delta`` apart.
@@ -99,7 +114,8 @@ def relative_pose_errors(est_T: np.ndarray, truth_T: np.ndarray, stamps_ns: np.n
     n = len(est_T)
     if unit == 'frames':
         step = max(int(delta), 1)
-        pairs = [(i, i + step) for i in range(n - step)]
+        i = np.arange(max(n - step, 0))
+        j = i + step
     else:
         if unit == 's':
             axis = stamps_ns * 1e-9
@@ -107,14 +123,12 @@ def relative_pose_errors(est_T: np.ndarray, truth_T: np.ndarray, stamps_ns: np.n
             axis = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(truth_T[:, :3, 3], axis=0), axis=1))])
         else:
             raise TrajectoryError(f"RPE delta unit {unit!r} is not one of 'frames', 's', 'm'")
-        j = np.searchsorted(axis, axis + delta)
-        pairs = [(i, int(j[i])) for i in range(n) if j[i] < n]
-    errors = []
-    for i, j in pairs:
-        rel_truth = invert_transform(truth_T[i]) @ truth_T[j]
-        rel_est = invert_transform(est_T[i]) @ est_T[j]
-        errors.append(np.linalg.norm((invert_transform(rel_truth) @ rel_est)[:3, 3]))
-    return np.array(errors)
+        j_all = np.searchsorted(axis, axis + delta)
+        i = np.flatnonzero(j_all < n)
+        j = j_all[i]
+    rel_truth = _invert_all(truth_T[i]) @ truth_T[j]
+    rel_est = _invert_all(est_T[i]) @ est_T[j]
+    return np.linalg.norm((_invert_all(rel_truth) @ rel_est)[:, :3, 3], axis=1)
 
 
 def evaluate(estimate: Trajectory, truth: Trajectory, *, align: str = 'se3',
@@ -143,8 +157,8 @@ def evaluate(estimate: Trajectory, truth: Trajectory, *, align: str = 'se3',
     truth_T = ref.matrices()
     translation_error = aligned[:, :3, 3] - ref.positions
     rel_R = np.einsum('nji,njk->nik', truth_T[:, :3, :3], aligned[:, :3, :3])
-    angles = np.array([rotation_angle_deg(Rr) for Rr in rel_R])
-    rpy = np.degrees(np.array([rpy_from_matrix(Rr) for Rr in rel_R]))
+    angles = rotation_angles_deg(rel_R)
+    rpy = np.degrees(Rotation.from_matrix(rel_R).as_euler('xyz'))   # extrinsic xyz = REP 103 roll, pitch, yaw
     rpe_errors = relative_pose_errors(aligned, truth_T, ref.stamps_ns, rpe_delta, rpe_unit)
     rpe = statistics(rpe_errors) if len(rpe_errors) else {'pairs': 0}
     rpe.update({'delta': rpe_delta, 'unit': rpe_unit})

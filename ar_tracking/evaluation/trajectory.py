@@ -1,11 +1,14 @@
-"""A stamped pose sequence, and the TUM and EuRoC file formats."""
+"""A stamped pose sequence, and the TUM and EuRoC file formats.
+
+Batch conversions go through scipy's Rotation: evaluation handles 1e5 poses at once.
+"""
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from ar_tracking.errors import ArTrackingError
-from ar_tracking.geometry import make_transform, matrix_to_quat_xyzw, quat_xyzw_to_matrix
 
 
 class TrajectoryError(ArTrackingError):
@@ -52,10 +55,15 @@ class Trajectory:
         return self.stamps_ns * 1e-9
 
     def rotations(self) -> np.ndarray:
-        return np.array([quat_xyzw_to_matrix(q) for q in self.quats_xyzw]).reshape(-1, 3, 3)
+        if len(self) == 0:
+            return np.zeros((0, 3, 3))
+        return Rotation.from_quat(self.quats_xyzw).as_matrix()
 
     def matrices(self) -> np.ndarray:
-        return np.array([make_transform(R, p) for R, p in zip(self.rotations(), self.positions)]).reshape(-1, 4, 4)
+        T = np.tile(np.eye(4), (len(self), 1, 1))
+        T[:, :3, :3] = self.rotations()
+        T[:, :3, 3] = self.positions
+        return T
 
     def subset(self, index) -> 'Trajectory':
         return Trajectory(self.stamps_ns[index], self.positions[index], self.quats_xyzw[index],
@@ -64,7 +72,7 @@ class Trajectory:
     @classmethod
     def from_matrices(cls, stamps_ns, matrices, scores=None, name='') -> 'Trajectory':
         matrices = np.asarray(matrices, dtype=float).reshape(-1, 4, 4)
-        quats = np.array([matrix_to_quat_xyzw(T[:3, :3]) for T in matrices]).reshape(-1, 4)
+        quats = Rotation.from_matrix(matrices[:, :3, :3]).as_quat() if len(matrices) else np.zeros((0, 4))
         return cls(stamps_ns, matrices[:, :3, 3], quats, scores, name)
 
 
