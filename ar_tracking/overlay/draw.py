@@ -1,0 +1,137 @@
+"""Drawing primitives for the operator overlay, in OpenCV pixel coordinates.
+
+Everything projects through the CameraModel (distortion included), so a drawn outline lies
+where the camera saw the object, not where an undistorted pinhole would put it.
+"""
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ar_tracking.camera import CameraModel
+from ar_tracking.geometry import rpy_from_matrix, transform_points
+
+# BGR colours chosen to stay readable on dark, low-contrast remote-handling footage.
+GREEN = (60, 220, 60)
+AMBER = (0, 190, 255)
+RED = (40, 40, 240)
+CYAN = (230, 220, 40)
+WHITE = (255, 255, 255)
+AXIS_COLOURS = ((0, 0, 255), (0, 255, 0), (255, 0, 0))     # x red, y green, z blue
+STATE_COLOURS = {'tracking': GREEN, 'searching': AMBER, 'lost': RED}
+# Subpixel drawing: cv2 line/poly coordinates are fixed point with this many fractional bits.
+SHIFT = 4
+_SCALE = 1 << SHIFT
+
+
+def _fixed(points) -> np.ndarray:
+    return np.round(np.asarray(points, dtype=float) * _SCALE).astype(np.int32)
+
+
+def to_bgr(image: np.ndarray) -> np.ndarray:
+    """A drawable 8-bit BGR copy of a mono, BGR or 16-bit frame."""
+    if image.dtype != np.uint8:
+        image = cv2.normalize(image, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
+    if image.ndim == 2:
+        return cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
+    return image.copy()
+
+
+def enhance_low_light(image_bgr: np.ndarray, clip_limit: float = 3.0, tiles: int = 8) -> np.ndarray:
+    """CLAHE on the luminance only, so colours of the drawn overlay (added after) stay true."""
+    lab = cv2.cvtColor(image_bgr, cv2.COLOR_BGR2LAB)
+    clahe = cv2.createCLAHE(clipLimit=clip_limit, tileGridSize=(tiles, tiles))
+    lab[:, :, 0] = clahe.apply(lab[:, :, 0])
+    return cv2.cvtColor(lab, cv2.COLOR_LAB2BGR)
+
+
+def draw_polyline(image, points_px, colour, thickness=2, closed=True, dashed=False, dash_px=8.0) -> None:
+    points_px = np.asarray(points_px, dtype=float).reshape(-1, 2)
+    if len(points_px) < 2 or not np.all(np.isfinite(points_px)):
+        return
+    if not dashed:
+        cv2.polylines(image, [_fixed(points_px)], closed, colour, thickness, cv2.LINE_AA, SHIFT)
+        return
+    segments = np.vstack([points_px, points_px[:1]]) if closed else points_px
+    for a, b in zip(segments[:-1], segments[1:]):
+        length = np.linalg.norm(b - a)
+        n = max(int(length / dash_px), 1)
+        for k in range(0, n, 2):
+            p = a + (b - a) * (k / n)
+            q = a + (b - a) * (min(k + 1, n) / n)
+            cv2.line(image, tuple(_fixed(p)), tuple(_fixed(q)), colour, thickness, cv2.LINE_AA, SHIFT)
+
+
+def draw_marker_outline(image, corners_px, label: str, colour=GREEN, thickness=2) -> None:
+    """Outline in corner order; the first corner (top-left as printed) gets a dot, so flips are visible."""
+    corners_px = np.asarray(corners_px, dtype=float).reshape(-1, 2)
+    draw_polyline(image, corners_px, colour, thickness)
+    cv2.circle(image, tuple(_fixed(corners_px[0])), 4 * _SCALE, colour, -1, cv2.LINE_AA, SHIFT)
+    anchor = corners_px[0] + np.array([4.0, -6.0])
+    put_text(image, label, anchor, colour)
+
+
+def draw_axes(image, camera: CameraModel, T_camera_frame: np.ndarray, length_m: float, thickness=2) -> None:
+    """x red, y green, z blue, from the frame's origin; nothing behind the camera is drawn."""
+    pts = transform_points(T_camera_frame, np.vstack([np.zeros(3), np.eye(3) * length_m]))
+    if np.any(pts[:, 2] <= 1e-3):
+        return
+    uv = camera.project(pts)
+    for k in range(3):
+        cv2.line(image, tuple(_fixed(uv[0])), tuple(_fixed(uv[k + 1])), AXIS_COLOURS[k], thickness, cv2.LINE_AA, SHIFT)
+
+
+def put_text(image, text: str, origin_px, colour=WHITE, scale=0.5) -> None:
+    """Text with a dark halo, legible on any background."""
+    org = tuple(int(round(v)) for v in origin_px)
+    cv2.putText(image, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 3, cv2.LINE_AA)
+    cv2.putText(image, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, colour, 1, cv2.LINE_AA)
+
+
+@dataclass
+class PanelLine:
+    text: str
+    colour: tuple = WHITE
+
+
+def pose_lines(name: str, T_camera_target: np.ndarray, score: float, state: str, source: str) -> list:
+    """The thesis' read-out: position in mm and orientation in degrees, with score, state and source."""
+    x, y, z = T_camera_target[:3, 3] * 1000.0
+    roll, pitch, yaw = np.degrees(rpy_from_matrix(T_camera_target[:3, :3]))
+    colour = STATE_COLOURS.get(state, WHITE)
+    return [PanelLine(f'{name}  [{state} / {source}]  score {score:.2f}', colour),
+            PanelLine(f'  x {x:8.1f}  y {y:8.1f}  z {z:8.1f} mm', colour),
+            PanelLine(f'  roll {roll:7.1f}  pitch {pitch:7.1f}  yaw {yaw:7.1f} deg', colour)]
+
+
+def draw_panel(image, lines: list, origin_px=(8, 8), line_px=18, alpha=0.55) -> None:
+    """A translucent box of text lines in the top-left corner."""
+    if not lines:
+        return
+    width = max(cv2.getTextSize(line.text, cv2.FONT_HERSHEY_SIMPLEX, 0.5, 1)[0][0] for line in lines) + 12
+    height = line_px * len(lines) + 8
+    x0, y0 = origin_px
+    x1, y1 = min(x0 + width, image.shape[1] - 1), min(y0 + height, image.shape[0] - 1)
+    roi = image[y0:y1, x0:x1]
+    roi[:] = (roi * (1 - alpha)).astype(image.dtype)
+    for k, line in enumerate(lines):
+        put_text(image, line.text, (x0 + 6, y0 + line_px * (k + 1)), line.colour)
+
+
+def draw_measurement(image, camera: CameraModel, p_camera_a, p_camera_b, label: str, colour=CYAN) -> None:
+    """A line between two reference points with its length written at the middle."""
+    pts = np.array([p_camera_a, p_camera_b], dtype=float)
+    if np.any(pts[:, 2] <= 1e-3):
+        return
+    uv = camera.project(pts)
+    cv2.line(image, tuple(_fixed(uv[0])), tuple(_fixed(uv[1])), colour, 2, cv2.LINE_AA, SHIFT)
+    for p in uv:
+        cv2.circle(image, tuple(_fixed(p)), 3 * _SCALE, colour, -1, cv2.LINE_AA, SHIFT)
+    put_text(image, label, uv.mean(axis=0) + np.array([6.0, -6.0]), colour)
+
+
+def draw_alerts(image, messages: list) -> None:
+    """Problems (no camera_info, a missing mesh, ...) written at the bottom of the frame."""
+    h = image.shape[0]
+    for k, text in enumerate(reversed(messages)):
+        put_text(image, text, (8, h - 10 - 18 * k), RED, 0.5)

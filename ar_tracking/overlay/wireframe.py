@@ -1,0 +1,109 @@
+"""CAD wireframe with hidden-line removal.
+
+The drawn edges are the mesh's feature edges (creases sharper than a threshold and open
+boundaries) plus, per view, its silhouette edges (between a front and a back face), so a
+triangulated flat side does not show its diagonals. Each edge is sampled, and every sample
+is tested against a z-buffer of the mesh in this view: samples behind the surface are drawn
+dashed, the others solid. The thesis shows the tool over its occluded part; the dashes keep
+that part visible without hiding which edges the camera can really see.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+from ar_tracking.camera import CameraModel
+from ar_tracking.overlay.draw import draw_polyline
+from ar_tracking.render.raster import rasterize
+
+# A sample hidden by less than this (relative depth) is on the surface it belongs to.
+DEPTH_TOLERANCE = 0.01
+SAMPLE_PX = 2.0
+
+
+@dataclass
+class EdgeGraph:
+    """Edges of a triangle mesh with their two faces (-1 where the edge is open)."""
+    vertices: np.ndarray         # (V, 3)
+    faces: np.ndarray            # (F, 3)
+    edges: np.ndarray            # (E, 2) vertex indices
+    edge_faces: np.ndarray       # (E, 2) face indices
+    crease: np.ndarray           # (E,) bool: drawn in every view
+    face_normals: np.ndarray     # (F, 3)
+
+
+def build_edge_graph(vertices, faces, crease_deg: float = 25.0) -> EdgeGraph:
+    vertices = np.asarray(vertices, dtype=float)
+    faces = np.asarray(faces, dtype=np.int64)
+    normals = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])
+    normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-300)
+    half = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    owner = np.tile(np.arange(len(faces)), 3)
+    key = np.sort(half, axis=1)
+    order = np.lexsort((key[:, 1], key[:, 0]))
+    key, owner = key[order], owner[order]
+    uniq, start, count = np.unique(key, axis=0, return_index=True, return_counts=True)
+    edge_faces = np.full((len(uniq), 2), -1, dtype=np.int64)
+    edge_faces[:, 0] = owner[start]
+    two = count >= 2
+    edge_faces[two, 1] = owner[start[two] + 1]
+    cos = np.ones(len(uniq))
+    cos[two] = np.einsum('ij,ij->i', normals[edge_faces[two, 0]], normals[edge_faces[two, 1]])
+    crease = (~two) | (cos < np.cos(np.radians(crease_deg)))
+    return EdgeGraph(vertices, faces, uniq, edge_faces, crease, normals)
+
+
+def visible_edges(graph: EdgeGraph, camera: CameraModel, T_camera_model: np.ndarray, depth=None):
+    """Sampled edges as (points_px (N, 2), visible (N,) bool) per drawn edge.
+
+    ``depth`` is a z-buffer in ideal-pixel coordinates (e.g. with other objects composited);
+    by default the mesh's own.
+    """
+    R, t = T_camera_model[:3, :3], T_camera_model[:3, 3]
+    v_cam = graph.vertices @ R.T + t
+    if np.any(v_cam[:, 2] <= 1e-3):
+        return []
+    ideal = (v_cam[:, :2] / v_cam[:, 2:3]) * [camera.fx, camera.fy] + [camera.cx, camera.cy]
+    if depth is None:
+        depth, _ = rasterize(ideal, v_cam[:, 2], graph.faces, camera.width, camera.height)
+    centres = v_cam[graph.faces].mean(axis=1)
+    front = np.einsum('ij,ij->i', graph.face_normals @ R.T, -centres) > 0
+    f0, f1 = graph.edge_faces[:, 0], graph.edge_faces[:, 1]
+    silhouette = (f1 >= 0) & (front[f0] != front[np.maximum(f1, 0)])
+    drawn = graph.crease | silhouette
+    out = []
+    for a, b in graph.edges[drawn]:
+        length_px = np.linalg.norm(ideal[a] - ideal[b])
+        n = int(np.clip(length_px / SAMPLE_PX, 2, 400))
+        s = np.linspace(0.0, 1.0, n)[:, None]
+        pts = v_cam[a] * (1 - s) + v_cam[b] * s
+        uv_ideal = (pts[:, :2] / pts[:, 2:3]) * [camera.fx, camera.fy] + [camera.cx, camera.cy]
+        col = np.clip(np.round(uv_ideal[:, 0]).astype(int), 0, camera.width - 1)
+        row = np.clip(np.round(uv_ideal[:, 1]).astype(int), 0, camera.height - 1)
+        inside = (uv_ideal[:, 0] >= 0) & (uv_ideal[:, 0] < camera.width) & \
+                 (uv_ideal[:, 1] >= 0) & (uv_ideal[:, 1] < camera.height)
+        # Test a few neighbouring pixels: an edge lies on the border of its own faces.
+        nearest = np.min(np.stack([depth[np.clip(row + dr, 0, camera.height - 1),
+                                         np.clip(col + dc, 0, camera.width - 1)]
+                                   for dr in (-1, 0, 1) for dc in (-1, 0, 1)]), axis=0)
+        visible = inside & (pts[:, 2] <= nearest * (1 + DEPTH_TOLERANCE) + 1e-4)
+        visible |= ~inside
+        out.append((camera.project(pts), visible))
+    return out
+
+
+def draw_wireframe(image, graph: EdgeGraph, camera: CameraModel, T_camera_model, colour,
+                   hidden_colour=None, thickness=2, depth=None) -> None:
+    """Visible edges solid, hidden edges dashed (in ``hidden_colour``, default the same)."""
+    hidden_colour = colour if hidden_colour is None else hidden_colour
+    for points, visible in visible_edges(graph, camera, T_camera_model, depth):
+        # Split each edge into runs of equal visibility.
+        change = np.flatnonzero(np.diff(visible.astype(np.int8))) + 1
+        for run in np.split(np.arange(len(points)), change):
+            if len(run) < 2 and run[-1] + 1 < len(points):
+                run = np.append(run, run[-1] + 1)
+            if len(run) < 2:
+                continue
+            if visible[run[0]]:
+                draw_polyline(image, points[run], colour, thickness, closed=False)
+            else:
+                draw_polyline(image, points[run], hidden_colour, max(thickness - 1, 1), closed=False, dashed=True)
