@@ -1,6 +1,7 @@
 """DiagnosticArray from plain (name, level, message, values) records."""
 from dataclasses import dataclass, field
 
+from msg_adapters.errors import reads
 from msg_adapters.factory import RCLPY
 from msg_adapters.time import make_header
 
@@ -23,9 +24,11 @@ def diagnostics_to_msg(records, stamp_ns: int, factory=RCLPY):
         statuses.append(factory.new(
             'diagnostic_msgs/msg/DiagnosticStatus', level=bytes([LEVELS[r.level]]), name=r.name,
             message=r.message, hardware_id=r.hardware_id, values=values))
-    return factory.new('diagnostic_msgs/msg/DiagnosticArray', header=make_header(stamp_ns, '', factory), status=statuses)
+    return factory.new('diagnostic_msgs/msg/DiagnosticArray', header=make_header(stamp_ns, '', factory),
+                       status=statuses)
 
 
+@reads('diagnostic_msgs/msg/DiagnosticArray')
 def msg_to_diagnostics(msg) -> list:
     names = {v: k for k, v in LEVELS.items()}
     out = []

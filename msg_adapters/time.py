@@ -13,3 +13,13 @@ def ns_to_stamp(ns: int, factory=RCLPY):
 
 def make_header(stamp_ns: int, frame_id: str, factory=RCLPY):
     return factory.new('std_msgs/msg/Header', stamp=ns_to_stamp(stamp_ns, factory), frame_id=frame_id)
+
+
+def ns_to_duration(ns: int, factory=RCLPY):
+    sec, nanosec = divmod(int(ns), 1_000_000_000)
+    return factory.new('builtin_interfaces/msg/Duration', sec=sec, nanosec=nanosec)
+
+
+def header_fields(msg) -> tuple[int, str]:
+    """(stamp_ns, frame_id) of a message with a std_msgs/Header."""
+    return stamp_to_ns(msg.header.stamp), str(msg.header.frame_id)

@@ -1,0 +1,1 @@
+"""Matching messages of several streams by stamp."""
