@@ -20,6 +20,19 @@ class CameraModelError(ArTrackingError):
     """A camera model or calibration file that cannot be used, with the reason."""
 
 
+def distort_plumb_bob(xy: np.ndarray, D) -> np.ndarray:
+    """OpenCV's plumb_bob (k1, k2, p1, p2[, k3]) on (N, 2) unit-plane points, in numpy.
+
+    Unlike cv2.projectPoints it computes no Jacobian, which matters for whole-image maps.
+    """
+    k1, k2, p1, p2, k3 = np.concatenate([np.asarray(D, float).reshape(-1), np.zeros(5)])[:5]
+    x, y = xy[:, 0], xy[:, 1]
+    r2 = x * x + y * y
+    radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    return np.column_stack([x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x),
+                            y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y])
+
+
 @dataclass
 class CameraModel:
     width: int
@@ -106,6 +119,27 @@ class CameraModel:
         else:
             out = cv2.undistortPoints(pts, self.K, self.D, P=self.K)
         return out.reshape(-1, 2)
+
+    def pixels_to_unit_plane(self, pixels: np.ndarray) -> np.ndarray:
+        """Distorted pixels to (N, 2) line-of-sight directions (x/z, y/z) in the optical frame."""
+        pts = np.asarray(pixels, dtype=np.float64).reshape(-1, 1, 2)
+        if self.distortion_model == 'equidistant':
+            return cv2.fisheye.undistortPoints(pts, self.K, self.D).reshape(-1, 2)
+        return cv2.undistortPoints(pts, self.K, self.D).reshape(-1, 2)
+
+    def unit_plane_to_pixels(self, xy: np.ndarray) -> np.ndarray:
+        """(N, 2) directions (x/z, y/z) to distorted pixels."""
+        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        if self.distortion_model != 'plumb_bob' or self.D.size > 5:
+            return self.project(np.column_stack([xy, np.ones(xy.shape[0])]))
+        d = distort_plumb_bob(xy, self.D)
+        K = self.K
+        return np.column_stack([K[0, 0] * d[:, 0] + K[0, 1] * d[:, 1] + K[0, 2], K[1, 1] * d[:, 1] + K[1, 2]])
+
+    @property
+    def ifov_rad(self) -> float:
+        """Instantaneous field of view: the angle one pixel subtends at the image centre (the larger axis)."""
+        return 1.0 / min(self.fx, self.fy)
 
     def rectify_maps(self):
         """cv2.remap maps from the raw image to the rectified one (R and P of the model)."""

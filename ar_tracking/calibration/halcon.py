@@ -1,0 +1,90 @@
+"""HALCON's division model (area-scan camera, as the remote-handling thesis reports it) to OpenCV plumb_bob.
+
+HALCON maps a distorted image-plane point (u~, v~), in metres from the principal point, to the
+undistorted one by u = u~ / (1 + kappa r~^2), v = v~ / (1 + kappa r~^2), r~^2 = u~^2 + v~^2, with
+u~ = Sx (column - Cx), v~ = Sy (row - Cy), and the pinhole u = Focus x, v = Focus y on the unit plane.
+HALCON's pixel centres are integers from the top-left pixel, as OpenCV's.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from ar_tracking.calibration import CalibrationError
+from ar_tracking.camera.model import CameraModel, distort_plumb_bob
+
+# Fit samples: a grid this many px apart, plus every border pixel row/column end.
+GRID_STEP_PX = 4
+
+
+@dataclass(frozen=True)
+class HalconDivision:
+    focus_m: float
+    kappa_per_m2: float
+    sx_m: float
+    sy_m: float
+    cx_px: float
+    cy_px: float
+    width: int
+    height: int
+
+    def __post_init__(self):
+        for name in ('focus_m', 'sx_m', 'sy_m'):
+            if not getattr(self, name) > 0:
+                raise CalibrationError(f'HALCON {name} = {getattr(self, name)} is not positive')
+        if self.width <= 0 or self.height <= 0:
+            raise CalibrationError(f'HALCON image size {self.width}x{self.height} is not positive')
+        if not np.isfinite(self.kappa_per_m2):
+            raise CalibrationError('HALCON kappa is not finite')
+
+    def pixels_to_unit_plane(self, pixels: np.ndarray) -> np.ndarray:
+        """Distorted pixels (column, row) to undistorted unit-plane (x, y)."""
+        u = (pixels[:, 0] - self.cx_px) * self.sx_m
+        v = (pixels[:, 1] - self.cy_px) * self.sy_m
+        kr2 = self.kappa_per_m2 * (u * u + v * v)
+        denom = 1.0 + kr2
+        # The undistorted radius r~ / (1 + kappa r~^2) must grow with r~ over the image (no fold-over).
+        if np.any(denom <= 0) or np.any(kr2 >= 1):
+            raise CalibrationError(f'kappa {self.kappa_per_m2:g} 1/m^2 folds the image over inside {self.width}x'
+                                   f'{self.height}: not a valid division model')
+        return np.column_stack([u / denom, v / denom]) / self.focus_m
+
+
+def image_samples(width: int, height: int, step: int = GRID_STEP_PX) -> np.ndarray:
+    """Pixels covering the whole image, corners and borders included."""
+    us = np.unique(np.append(np.arange(0, width, step), width - 1))
+    vs = np.unique(np.append(np.arange(0, height, step), height - 1))
+    grid = np.stack(np.meshgrid(us, vs), axis=-1).reshape(-1, 2)
+    return grid.astype(float)
+
+
+def _plumb_bob(params, xy):
+    fx, fy, cx, cy, k1, k2, p1, p2, k3 = params
+    d = distort_plumb_bob(xy, (k1, k2, p1, p2, k3))
+    return np.column_stack([fx * d[:, 0] + cx, fy * d[:, 1] + cy])
+
+
+@dataclass
+class HalconFit:
+    model: CameraModel
+    max_residual_px: float
+    rms_residual_px: float
+    samples: int
+
+
+def fit_plumb_bob(division: HalconDivision, camera_name: str = 'camera') -> HalconFit:
+    """The plumb_bob camera whose projection best matches the division model over every image pixel.
+
+    Residual: |plumb_bob(x, y) - pixel| for the unit-plane (x, y) the division model gives each pixel.
+    """
+    pixels = image_samples(division.width, division.height)
+    xy = division.pixels_to_unit_plane(pixels)
+    p0 = np.array([division.focus_m / division.sx_m, division.focus_m / division.sy_m,
+                   division.cx_px, division.cy_px, 0, 0, 0, 0, 0], float)
+    fit = least_squares(lambda p: (_plumb_bob(p, xy) - pixels).reshape(-1), p0, method='lm', x_scale='jac')
+    err = np.linalg.norm(_plumb_bob(fit.x, xy) - pixels, axis=1)
+    fx, fy, cx, cy, k1, k2, p1, p2, k3 = fit.x
+    model = CameraModel.from_intrinsics(division.width, division.height, fx, fy, cx, cy,
+                                        D=(k1, k2, p1, p2, k3), camera_name=camera_name)
+    return HalconFit(model=model, max_residual_px=float(err.max()), rms_residual_px=float(np.sqrt(np.mean(err ** 2))),
+                     samples=int(pixels.shape[0]))

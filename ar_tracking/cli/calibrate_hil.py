@@ -1,0 +1,64 @@
+"""`ar-tracking calibrate hil`: the HIL facility's forward/inverse polynomial distortion models from dots."""
+import csv
+
+import numpy as np
+
+from ar_tracking.calibration import CalibrationError
+from ar_tracking.calibration.hil import evaluate, fit_hil, plot_cdf
+from ar_tracking.camera.model import load_camera_yaml
+
+COLUMNS = ('screen_u', 'screen_v', 'camera_u', 'camera_v')
+
+
+def add_arguments(parser):
+    parser.add_argument('--pairs', required=True,
+                        help=f'CSV of observed calibration dots with a header naming {",".join(COLUMNS)} (px)')
+    parser.add_argument('--camera', required=True, help='facility camera intrinsics, ROS calibration YAML')
+    parser.add_argument('--screen', required=True,
+                        help='screen intrinsics through the collimator (focal length in screen pixels), ROS YAML')
+    parser.add_argument('--degree', type=int, default=3, help='total polynomial degree (default %(default)s)')
+    parser.add_argument('--test-pairs', help='unseen dots (same CSV format) to report the error on')
+    parser.add_argument('--plot', help='PNG of the angular-error CDF against the camera and screen IFoV')
+    parser.add_argument('--out', required=True, help='HIL model YAML to write (read by camera_capture)')
+    parser.add_argument('--json', action='store_true', help='print the report as one JSON document')
+
+
+def read_pairs(path):
+    """(screen_px, camera_px) from a CSV with a header; other columns (e.g. pattern) are ignored."""
+    with open(path, newline='') as handle:
+        reader = csv.DictReader(handle)
+        missing = [c for c in COLUMNS if c not in (reader.fieldnames or [])]
+        if missing:
+            raise CalibrationError(f'{path}: missing column(s) {",".join(missing)} (header: {reader.fieldnames})')
+        try:
+            values = np.array([[float(row[c]) for c in COLUMNS] for row in reader], dtype=float).reshape(-1, 4)
+        except (TypeError, ValueError) as exc:
+            raise CalibrationError(f'{path}: non-numeric dot coordinates ({exc})') from exc
+    return values[:, :2], values[:, 2:]
+
+
+def run(args) -> int:
+    camera = load_camera_yaml(args.camera)
+    screen = load_camera_yaml(args.screen)
+    screen_px, camera_px = read_pairs(args.pairs)
+    model = fit_hil(camera, screen, screen_px, camera_px, args.degree)
+    model.save(args.out)
+    reports = {'fit': evaluate(model, screen_px, camera_px)}
+    if args.test_pairs:
+        reports['test'] = evaluate(model, *read_pairs(args.test_pairs))
+    if args.plot:
+        plot_cdf(reports, args.plot)
+    document = {'degree': args.degree, **{name: r.to_json() for name, r in reports.items()}}
+    if args.json:
+        from ar_tracking.cli.main import print_json
+        print_json(document)
+    else:
+        for name, r in reports.items():
+            j = r.to_json()
+            print(f'{name}: {r.dots} dots, pixel error mean {np.round(r.pixel_error_mean_px, 4).tolist()} px, '
+                  f'sd {np.round(np.sqrt(np.diag(r.pixel_error_cov_px2)), 4).tolist()} px; angular error mean '
+                  f'{j["angular_error_arcsec"]["mean"]:.2f}" p99 {j["angular_error_arcsec"]["p99"]:.2f}"; '
+                  f'{j["below_screen_ifov"]:.1%} below screen IFoV {r.screen_ifov_arcsec:.1f}", '
+                  f'{j["below_camera_ifov"]:.1%} below camera IFoV {r.camera_ifov_arcsec:.1f}"')
+        print(f'wrote {args.out}')
+    return 0

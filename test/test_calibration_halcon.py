@@ -1,0 +1,62 @@
+"""HALCON division model -> plumb_bob, checked against the division formula written out here."""
+import json
+
+import numpy as np
+import pytest
+
+from ar_tracking.calibration import CalibrationError
+from ar_tracking.calibration.halcon import HalconDivision, fit_plumb_bob
+from ar_tracking.camera.model import load_camera_yaml
+from ar_tracking.cli.main import main
+
+# The remote-handling thesis' camera.
+THESIS = dict(focus=0.00467588, kappa=-8479.38, sx=5.88274e-6, sy=5.5e-6, cx=381.174, cy=287.856, width=720, height=576)
+
+
+def halcon_project(points, focus, kappa, sx, sy, cx, cy, **_):
+    """HALCON's projection: pinhole on the image plane, then the division model's closed-form inverse."""
+    u = focus * points[:, 0] / points[:, 2]
+    v = focus * points[:, 1] / points[:, 2]
+    scale = 2.0 / (1.0 + np.sqrt(1.0 - 4.0 * kappa * (u * u + v * v)))
+    return np.column_stack([u * scale / sx + cx, v * scale / sy + cy])
+
+
+def test_thesis_vector_fits_plumb_bob_to_a_small_fraction_of_a_pixel(tmp_path, capsys):
+    out = tmp_path / 'cam.yaml'
+    argv = ['calibrate', 'import-halcon', '--out', str(out), '--json']
+    for key, value in THESIS.items():
+        argv += [f'--{key}', repr(value)]
+    assert main(argv) == 0
+    doc = json.loads(capsys.readouterr().out)
+    model = load_camera_yaml(out)
+    assert (model.width, model.height) == (720, 576) and model.distortion_model == 'plumb_bob'
+    # Rays through the whole image, including its corners, projected both ways.
+    u, v = np.meshgrid(np.linspace(0, 719, 37), np.linspace(0, 575, 29))
+    xy = np.column_stack([(u.ravel() - THESIS['cx']) / 794.8, (v.ravel() - THESIS['cy']) / 850.2]) * 1.05
+    points = np.column_stack([xy, np.ones(len(xy))])
+    expected = halcon_project(points, **THESIS)
+    inside = np.all((expected >= -0.5) & (expected <= [719.5, 575.5]), axis=1)
+    worst = np.linalg.norm(model.project(points[inside]) - expected[inside], axis=1).max()
+    assert worst < 0.02
+    assert doc['max_residual_px'] < 0.02 and worst <= doc['max_residual_px'] + 1e-3
+    # The distortion is real (barrel, kappa < 0): a pinhole with the same K is pixels off at the corners.
+    pinhole = np.column_stack([model.fx * xy[:, 0] + model.cx, model.fy * xy[:, 1] + model.cy])
+    assert np.linalg.norm(pinhole[inside] - expected[inside], axis=1).max() > 10.0
+    assert model.fx == pytest.approx(THESIS['focus'] / THESIS['sx'], rel=1e-3)
+    assert model.fy == pytest.approx(THESIS['focus'] / THESIS['sy'], rel=1e-3)
+
+
+@pytest.mark.parametrize('change, match', [
+    (dict(focus=0.0), 'focus_m'),
+    (dict(sy=-1e-6), 'sy_m'),
+    (dict(width=0), 'image size'),
+    (dict(kappa=5e6), 'folds the image'),
+    (dict(kappa=-5e5), 'folds the image'),
+])
+def test_bad_parameters(change, match):
+    params = {**THESIS, **change}
+    division = None
+    with pytest.raises(CalibrationError, match=match):
+        division = HalconDivision(params['focus'], params['kappa'], params['sx'], params['sy'], params['cx'],
+                                  params['cy'], params['width'], params['height'])
+        fit_plumb_bob(division)

@@ -1,0 +1,23 @@
+"""CameraModel's unit-plane helpers (line-of-sight directions) and IFoV."""
+import numpy as np
+import pytest
+
+from ar_tracking.camera.model import CameraModel
+
+
+@pytest.mark.parametrize('model', [
+    CameraModel.from_intrinsics(640, 480, 500.0, 510.0, 320.0, 240.0, D=(-0.2, 0.05, 0.001, -0.002, 0.0)),
+    CameraModel(width=640, height=480, K=[[300, 0, 320], [0, 300, 240], [0, 0, 1]], D=[0.1, -0.02, 0.003, 0.0],
+                distortion_model='equidistant'),
+])
+def test_unit_plane_round_trip(model):
+    xy = np.random.default_rng(0).uniform(-0.4, 0.4, (50, 2))
+    pixels = model.unit_plane_to_pixels(xy)
+    np.testing.assert_allclose(pixels, model.project(np.column_stack([xy, np.ones(50)])))
+    np.testing.assert_allclose(model.pixels_to_unit_plane(pixels), xy, atol=1e-6)
+
+
+def test_pinhole_unit_plane_is_k_inverse():
+    model = CameraModel.from_intrinsics(640, 480, 500.0, 400.0, 300.0, 200.0)
+    np.testing.assert_allclose(model.pixels_to_unit_plane([[800.0, 600.0]]), [[1.0, 1.0]])
+    assert model.ifov_rad == pytest.approx(1 / 400.0)
