@@ -14,6 +14,8 @@ NODES = {
     'fusion': 'ar_tracking.nodes.fusion:main',
     'overlay': 'ar_tracking.nodes.overlay:main',
     'relay': 'ar_tracking.nodes.relay:main',
+    'bag_player': 'ar_tracking.nodes.bag_player:main',
+    'bag_recorder': 'ar_tracking.nodes.bag_recorder:main',
 }
 
 setup(
@@ -34,6 +36,7 @@ setup(
         'opencv-python-headless>=4.7',
         'PyYAML',
         'rosbags>=0.11',
+        'backports.zstd; python_version < "3.14"',  # ar_tracking.bag decompresses zstd messages
         'tqdm',
         'matplotlib',
         'trimesh',

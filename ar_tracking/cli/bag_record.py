@@ -1,0 +1,63 @@
+"""`ar-tracking bag record --out BAG TOPIC...`: record topics into a rosbag2 Jazzy bag until Ctrl-C/SIGTERM."""
+import signal
+import sys
+import threading
+
+from ar_tracking.bag.writer import STORAGES
+from ar_tracking.cli.main import print_json
+
+# After a stop signal: keep taking what already arrived until this long passes with nothing new.
+DRAIN_QUIET_S = 0.3
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument('--out', required=True, metavar='BAG', help='bag folder to create (must not exist)')
+    parser.add_argument('topics', nargs='+', metavar='TOPIC', help='topics to record')
+    parser.add_argument('--storage', choices=sorted(STORAGES), default='sqlite3', help='storage plugin')
+    parser.add_argument('--json', action='store_true', help='print a JSON summary of what was recorded')
+
+
+def run(args) -> int:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from rclpy.signals import SignalHandlerOptions
+
+    from ar_tracking.nodes.bag_player import use_fast_acknowledgements
+    from ar_tracking.nodes.bag_recorder import BagRecorder
+
+    # Our own handlers, not rclpy's: rclpy's shut the context down at once, losing the
+    # messages already delivered to our subscriptions but not yet taken.
+    stop = threading.Event()
+    previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
+    # A player at rate max waits for our acknowledgements: answer them at once.
+    use_fast_acknowledgements()
+    rclpy.init(args=['--ros-args'], signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    try:
+        node = BagRecorder(parameter_overrides=[
+            Parameter('out', value=str(args.out)),
+            Parameter('topics', value=list(args.topics)),
+            Parameter('storage', value=args.storage)])
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        print(f'recording to {args.out}; Ctrl-C to stop', file=sys.stderr)
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
+        seen = -1
+        while seen != node.counts['recorded']:
+            seen = node.counts['recorded']
+            for _ in range(round(DRAIN_QUIET_S / 0.05)):
+                executor.spin_once(timeout_sec=0.05)
+        node.close()
+        recorded = node.recorded
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    print(f'wrote {args.out}: {sum(recorded.values())} messages', file=sys.stderr)
+    if args.json:
+        print_json({'bag': str(args.out), 'storage': args.storage, 'recorded': recorded})
+    return 0
