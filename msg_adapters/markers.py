@@ -1,5 +1,9 @@
 """Tracked targets <-> visualization_msgs/MarkerArray (what RViz shows and the overlay reads back).
 
+Every array opens with a DELETEALL marker stamped with the frame: the array is the complete
+set for that frame (RViz drops what an earlier frame showed), and a frame where nothing was
+seen still says which frame it speaks for.
+
 Per target: a flat CUBE (size_m x size_m x 2 mm) at the target's pose in namespace
 ``<name>`` with id ``target_id``, coloured by tracking state, and a TEXT_VIEW_FACING
 label "<name> <score>" in namespace ``<name>/label``. A target without a pose deletes
@@ -18,7 +22,7 @@ from msg_adapters.pose import matrix_to_pose_msg, pose_msg_to_matrix
 from msg_adapters.time import make_header, ns_to_duration, stamp_to_ns
 
 CUBE, TEXT_VIEW_FACING, MESH_RESOURCE = 1, 9, 10
-ADD, DELETE = 0, 2
+ADD, DELETE, DELETEALL = 0, 2, 3
 LABEL_SUFFIX = '/label'
 MESH_SUFFIX = '/mesh'
 THICKNESS_M = 0.002
@@ -35,7 +39,7 @@ def _marker(factory, header, ns, marker_id, marker_type, action, **fields):
 def targets_to_marker_array(targets: list[TrackedTarget], stamp_ns: int, frame_id: str, factory=RCLPY,
                             lifetime_ns: int = 0):
     """``lifetime_ns`` > 0 lets RViz drop markers of a tracker that stopped publishing."""
-    markers = []
+    markers = [_marker(factory, make_header(stamp_ns, frame_id, factory), '', 0, CUBE, DELETEALL)]
     for target in targets:
         header = make_header(stamp_ns, frame_id, factory)
         label_ns = target.name + LABEL_SUFFIX
@@ -75,6 +79,12 @@ def targets_to_marker_array(targets: list[TrackedTarget], stamp_ns: int, frame_i
     return factory.new('visualization_msgs/msg/MarkerArray', markers=markers)
 
 
+@reads('visualization_msgs/msg/MarkerArray')
+def marker_array_stamp_ns(msg) -> int | None:
+    """The frame a MarkerArray speaks for (its first marker's stamp), None when it is empty."""
+    return stamp_to_ns(msg.markers[0].header.stamp) if len(msg.markers) else None
+
+
 def _state_of(color) -> str:
     rgba = np.array([color.r, color.g, color.b, color.a], dtype=float)
     return min(TRACKING_STATES, key=lambda s: float(np.sum((rgba - STATE_COLORS[s]) ** 2)))
@@ -98,7 +108,7 @@ def marker_array_to_targets(msg) -> list[TrackedTarget]:
                     from None
     targets = []
     for m in msg.markers:
-        if int(m.type) != CUBE:
+        if int(m.type) != CUBE or int(m.action) == DELETEALL:
             continue
         name, target_id = str(m.ns), int(m.id)
         stamp_ns = stamp_to_ns(m.header.stamp)

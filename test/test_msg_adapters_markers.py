@@ -6,7 +6,9 @@ from scipy.spatial.transform import Rotation
 from ar_tracking.targets import TrackedTarget
 from msg_adapters import MessageError
 from msg_adapters.factory import RCLPY, RosbagsFactory
-from msg_adapters.markers import CUBE, DELETE, TEXT_VIEW_FACING, marker_array_to_targets, targets_to_marker_array
+from msg_adapters.markers import (
+    CUBE, DELETE, DELETEALL, TEXT_VIEW_FACING, marker_array_stamp_ns, marker_array_to_targets, targets_to_marker_array,
+)
 
 FACTORIES = {'rclpy': RCLPY, 'rosbags': RosbagsFactory()}
 
@@ -30,10 +32,10 @@ TARGETS = [
 def test_marker_array_layout(factory):
     msg = targets_to_marker_array(TARGETS, 123, 'camera_optical_frame', FACTORIES[factory], lifetime_ns=500_000_000)
     layout = [(m.ns, m.id, m.type, m.action) for m in msg.markers]
-    assert layout == [('marker_7', 7, CUBE, 0), ('marker_7/label', 7, TEXT_VIEW_FACING, 0),
+    assert layout == [('', 0, CUBE, DELETEALL), ('marker_7', 7, CUBE, 0), ('marker_7/label', 7, TEXT_VIEW_FACING, 0),
                       ('board', 0, CUBE, 0), ('board/label', 0, TEXT_VIEW_FACING, 0),
                       ('gripper', -1, CUBE, DELETE), ('gripper/label', -1, TEXT_VIEW_FACING, DELETE)]
-    cube, label = msg.markers[0], msg.markers[1]
+    cube, label = msg.markers[1], msg.markers[2]
     assert (cube.scale.x, cube.scale.y) == (0.08, 0.08) and 0 < cube.scale.z < 0.01
     assert label.text == 'marker_7 0.973' and label.header.frame_id == 'camera_optical_frame'
     assert (cube.lifetime.sec, cube.lifetime.nanosec) == (0, 500_000_000)
@@ -63,7 +65,7 @@ def test_writer_rejects_a_bad_pose():
 
 def test_reader_rejects_a_label_without_score():
     msg = targets_to_marker_array(TARGETS[:1], 0, 'camera_optical_frame')
-    msg.markers[1].text = 'marker_7 high'
+    msg.markers[2].text = 'marker_7 high'
     with pytest.raises(MessageError, match="label 'marker_7/label' id 7 text 'marker_7 high' does not end in a score"):
         marker_array_to_targets(msg)
 
@@ -82,3 +84,8 @@ def test_mesh_resource_travels_with_its_model_offset(factory):
     back, = marker_array_to_targets(msg)
     np.testing.assert_allclose(back.extra['T_target_model'], T_target_model, atol=1e-12)
     assert back.extra['mesh_scale'] == 0.001
+
+
+def test_an_empty_frame_still_carries_its_stamp():
+    msg = targets_to_marker_array([], 777, 'camera_optical_frame')
+    assert marker_array_to_targets(msg) == [] and marker_array_stamp_ns(msg) == 777

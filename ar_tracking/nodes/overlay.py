@@ -22,7 +22,7 @@ from ar_tracking.overlay.wireframe import build_edge_graph
 from msg_adapters.camera_info import camera_info_to_model
 from msg_adapters.errors import MessageError
 from msg_adapters.image import array_to_compressed, array_to_image
-from msg_adapters.markers import marker_array_to_targets
+from msg_adapters.markers import marker_array_stamp_ns, marker_array_to_targets
 from msg_adapters.pose import odometry_to_state
 
 
@@ -94,12 +94,12 @@ class OverlayNode(DiagnosedNode):
     def on_targets(self, topic: str, msg) -> None:
         try:
             targets = marker_array_to_targets(msg)
+            stamp_ns = marker_array_stamp_ns(msg)
         except MessageError as exc:
             self.reject('targets', exc)
             return
-        if not targets:
-            return
-        self.emit(self.sync.add_annotation(topic, targets[0].stamp_ns, targets))
+        if stamp_ns is not None:
+            self.emit(self.sync.add_annotation(topic, stamp_ns, targets))
 
     def on_fused(self, msg) -> None:
         try:
