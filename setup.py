@@ -1,5 +1,5 @@
 """ament_python packaging for ar_tracking; works with colcon and with plain pip."""
-from glob import glob
+import os
 
 from setuptools import find_packages, setup
 
@@ -18,6 +18,18 @@ NODES = {
     'bag_recorder': 'ar_tracking.nodes.bag_recorder:main',
 }
 
+
+
+def share_tree(folder: str) -> list:
+    """(install dir, files) for every sub-folder: colcon and pip install data_files per folder."""
+    entries = []
+    for root, _, files in os.walk(folder):
+        paths = [os.path.join(root, f) for f in sorted(files)]
+        if paths:
+            entries.append((os.path.join('share', PACKAGE, root), paths))
+    return entries
+
+
 setup(
     name=PACKAGE,
     version='0.1.0',
@@ -26,9 +38,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
-        (f'share/{PACKAGE}/params', glob('params/*.yaml')),
-        (f'share/{PACKAGE}/bags', glob('bags/*.yaml')),
-    ],
+    ] + share_tree('params') + share_tree('bags'),
     python_requires='>=3.10',
     install_requires=[
         'numpy',
@@ -42,6 +52,7 @@ setup(
         'trimesh',
         'pymap3d',
         'scikit-learn',
+        'threadpoolctl',  # ar_tracking.fusion.outage: one BLAS thread for the small GP fits
         'pupil-apriltags',
         'ezdxf',
         'imageio-ffmpeg',
