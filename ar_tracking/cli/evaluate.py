@@ -16,6 +16,8 @@ def add_arguments(parser) -> None:
     parser.add_argument('--truth-topic', help='pose topic of the truth bag')
     parser.add_argument('--align', choices=('none', 'se3', 'sim3'), default='se3')
     parser.add_argument('--max-dt', type=float, default=0.01, help='association window in seconds (default 0.01)')
+    parser.add_argument('--interpolate', action='store_true',
+                        help='interpolate truth at the estimate stamps (truth gaps over --max-dt are excluded)')
     parser.add_argument('--rpe-delta', type=float, default=1.0, help='RPE pair spacing (default 1)')
     parser.add_argument('--rpe-unit', choices=('frames', 's', 'm'), default='frames')
     parser.add_argument('--min-score', type=float, help='also report errors over poses with score >= this (TUM 9th column)')
@@ -36,7 +38,7 @@ def run(args) -> int:
     estimate = _load(args, args.estimate, args.estimate_topic)
     truth = _load(args, args.truth, args.truth_topic)
     options = dict(align=args.align, max_dt_ns=int(args.max_dt * 1e9), rpe_delta=args.rpe_delta,
-                   rpe_unit=args.rpe_unit)
+                   rpe_unit=args.rpe_unit, interpolate=args.interpolate)
     result = evaluate(estimate, truth, **options)
     document = result.to_json()
     document['excluded_nonfinite'] = estimate.excluded_nonfinite + truth.excluded_nonfinite

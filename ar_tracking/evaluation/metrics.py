@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ar_tracking.evaluation.interpolate import interpolate_at
 from ar_tracking.evaluation.trajectory import Trajectory, TrajectoryError
 
 DEFAULT_MAX_DT_NS = 10_000_000
@@ -133,11 +134,22 @@ def relative_pose_errors(est_T: np.ndarray, truth_T: np.ndarray, stamps_ns: np.n
 
 def evaluate(estimate: Trajectory, truth: Trajectory, *, align: str = 'se3',
              max_dt_ns: int = DEFAULT_MAX_DT_NS, rpe_delta: float = 1.0, rpe_unit: str = 'frames',
-             min_score: float | None = None) -> Evaluation:
-    """ATE/RPE of ``estimate`` against ``truth``; ``align`` is 'none', 'se3' or 'sim3'."""
+             min_score: float | None = None, interpolate: bool = False) -> Evaluation:
+    """ATE/RPE of ``estimate`` against ``truth``; ``align`` is 'none', 'se3' or 'sim3'.
+
+    ``interpolate``: truth is interpolated at the estimate's stamps (where its samples are at
+    most ``max_dt_ns`` apart) instead of paired with its nearest stamp, as evo does.
+    """
     if align not in ('none', 'se3', 'sim3'):
         raise TrajectoryError(f"alignment {align!r} is not one of 'none', 'se3', 'sim3'")
-    pairs = associate(estimate, truth, max_dt_ns)
+    if interpolate:
+        ref, covered = interpolate_at(truth, estimate.stamps_ns, max_dt_ns)
+        if not covered.any():
+            raise TrajectoryError(f'no estimate stamp lies inside the truth with samples at most '
+                                  f'{max_dt_ns * 1e-6:g} ms apart')
+        pairs = Association(estimate.subset(covered), ref, int((~covered).sum()))
+    else:
+        pairs = associate(estimate, truth, max_dt_ns)
     est, ref = pairs.estimate, pairs.truth
     if min_score is not None:
         if est.scores is None:
