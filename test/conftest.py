@@ -19,3 +19,38 @@ def shared_data() -> Path:
     if not SHARED_DATA.is_dir():
         pytest.skip(f'real reference data not found at {SHARED_DATA} (CI always has it)')
     return SHARED_DATA
+
+
+@pytest.fixture
+def ros_context():
+    """rclpy initialised (default context) in this worker's ROS domain for one test, then shut down.
+
+    Signal handlers stay pytest's, so Ctrl-C still stops the run.
+    """
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        yield rclpy.get_default_context()
+    finally:
+        rclpy.try_shutdown()
+
+
+@pytest.fixture
+def replay(ros_context):
+    """``replay(nodes, bag_path_or_messages, outputs, **kwargs)`` -> messages collected per output topic.
+
+    A bag (path) is replayed record by record as recorded bytes, other input as (topic, msg)
+    pairs; each message only once the nodes have taken the previous one (ar_tracking.testing.replay).
+    """
+    import os
+
+    from ar_tracking.bag import open_bag
+    from ar_tracking.testing.replay import replay_bag, replay_through
+
+    def run(nodes, source, outputs, **kwargs):
+        if isinstance(source, (str, os.PathLike)):
+            return replay_bag(nodes, open_bag(source).messages(), outputs, **kwargs)
+        return replay_through(nodes, source, outputs, **kwargs)
+    return run

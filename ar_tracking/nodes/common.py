@@ -5,6 +5,7 @@ from collections import Counter
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
@@ -73,8 +74,8 @@ def run_node(node_class, args=None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ArTrackingError as exc:
-        # Bad configuration at start-up: one clear line, non-zero exit.
+    except (ArTrackingError, ParameterException) as exc:
+        # Bad configuration at start-up (ours, or a parameter rclpy refused): one clear line, non-zero exit.
         print(f'{node_class.__name__}: {exc}', file=sys.stderr)
         return 2
     finally:
