@@ -1,23 +1,14 @@
-"""The filters' hot-path helpers agree with the general geometry functions they stand in for."""
+"""The filters' hot-path helpers agree with numpy."""
 import numpy as np
 import pytest
 
-from ar_tracking.fusion.fastmath import inv_spd, norm3, skew3, so3_exp
-from ar_tracking.geometry.transforms import rotvec_to_matrix, skew
+from ar_tracking.fusion.fastmath import inv_spd, norm3
 
 RNG = np.random.default_rng(0)
-ROTVECS = [np.zeros(3), np.array([1e-10, -2e-10, 3e-10]), np.array([0.0, 0.0, np.pi])] + \
-    [RNG.normal(0, s, 3) for s in (1e-5, 1e-2, 1.0, 3.0)]
 
 
-@pytest.mark.parametrize('k', range(len(ROTVECS)))
-def test_so3_exp_matches_rodrigues(k):
-    np.testing.assert_allclose(so3_exp(ROTVECS[k]), rotvec_to_matrix(ROTVECS[k]), atol=1e-14)
-
-
-def test_skew_and_norm_match():
+def test_norm_matches():
     v = RNG.normal(size=3)
-    np.testing.assert_array_equal(skew3(v), skew(v))
     assert norm3(v) == pytest.approx(np.linalg.norm(v), rel=1e-15)
 
 

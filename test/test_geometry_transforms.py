@@ -39,3 +39,8 @@ def test_inverse_and_angle():
 def test_degenerate_quaternion_is_an_error():
     with pytest.raises(ValueError, match='no rotation'):
         quat_xyzw_to_matrix([0, 0, 0, 0])
+
+
+@pytest.mark.parametrize('rotvec', [[0, 0, 0], [1e-10, -2e-10, 3e-10], [1e-5, 2e-5, -1e-5], [0, 0, np.pi]])
+def test_rotvec_near_zero_and_at_pi(rotvec):
+    np.testing.assert_allclose(rotvec_to_matrix(rotvec), Rotation.from_rotvec(rotvec).as_matrix(), atol=1e-14)

@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.stats import chi2
 
-from ar_tracking.fusion.fastmath import inv_spd, skew3, so3_exp
+from ar_tracking.fusion.fastmath import inv_spd
+from ar_tracking.geometry import rotvec_to_matrix, skew
 from ar_tracking.geometry.transforms import matrix_to_rotvec
 
 I3 = np.eye(3)
@@ -93,7 +94,7 @@ class FusionFilter:
             w = gyro - s.bg
             a_body = accel - s.ba
             a_world = s.R @ a_body + self.g_world
-        dR = so3_exp(w * dt)
+        dR = rotvec_to_matrix(w * dt)
         s.p = s.p + s.v * dt + 0.5 * a_world * dt * dt
         s.v = s.v + a_world * dt
         R_old = s.R
@@ -102,7 +103,7 @@ class FusionFilter:
         F[P_, V_] = I3 * dt
         F[TH_, TH_] = dR.T
         if a_body is not None:
-            F[V_, TH_] = R_old @ skew3(a_body) * -dt
+            F[V_, TH_] = R_old @ skew(a_body) * -dt
             F[V_, BA_] = R_old * -dt
             F[TH_, BG_] = I3 * -dt
         P = F @ s.P @ F.T
@@ -126,7 +127,7 @@ class FusionFilter:
         s.P = 0.5 * (P + P.T)
         s.p = s.p + dx[P_]
         s.v = s.v + dx[V_]
-        s.R = s.R @ so3_exp(dx[TH_])
+        s.R = s.R @ rotvec_to_matrix(dx[TH_])
         s.bg = s.bg + dx[BG_]
         s.ba = s.ba + dx[BA_]
         return UpdateResult(True, d2)
@@ -139,7 +140,7 @@ class FusionFilter:
         h = s.p
         if lever_arm_body is not None:
             h = s.p + s.R @ lever_arm_body
-            H[:, TH_] = s.R @ skew3(lever_arm_body) * -1.0
+            H[:, TH_] = s.R @ skew(lever_arm_body) * -1.0
         return self.update(p_world - h, H, cov, gate)
 
     def update_orientation(self, R_world_body, cov_world, gate=True) -> UpdateResult:
@@ -166,5 +167,5 @@ class FusionFilter:
         h = s.R.T @ s.v
         H = np.zeros((3, 15))
         H[:, V_] = s.R.T
-        H[:, TH_] = skew3(h)
+        H[:, TH_] = skew(h)
         return self.update(v_body - h, H, cov_body, gate)

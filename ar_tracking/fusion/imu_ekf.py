@@ -14,7 +14,8 @@ import numpy as np
 
 from ar_tracking.fusion import FusionInputError
 from ar_tracking.fusion.checks import checked_covariance, finite_vector, rotation_matrix
-from ar_tracking.fusion.fastmath import inv_spd, norm3, skew3, so3_exp
+from ar_tracking.fusion.fastmath import inv_spd, norm3
+from ar_tracking.geometry import rotvec_to_matrix, skew
 from ar_tracking.geometry.transforms import matrix_to_quat_xyzw, matrix_to_rotvec, rotvec_to_matrix
 
 GRAVITY_MPS2 = 9.80665
@@ -93,7 +94,7 @@ class OrientationEkf:
 
     def predict(self, gyro: np.ndarray, dt: float):
         c = self.config
-        dR = so3_exp((gyro - self.bias) * dt)
+        dR = rotvec_to_matrix((gyro - self.bias) * dt)
         self.R = self.R @ dR
         self._steps += 1
         if self._steps % 1000 == 0:
@@ -110,7 +111,7 @@ class OrientationEkf:
 
     def _apply(self, y, H, R_meas):
         dx, self.P, d2 = kalman_update(self.P, y, H, R_meas)
-        self.R = self.R @ so3_exp(dx[:3])
+        self.R = self.R @ rotvec_to_matrix(dx[:3])
         self.bias = self.bias + dx[3:]
         return d2
 
@@ -121,7 +122,7 @@ class OrientationEkf:
             return False
         h = self.R[2, :] * c.gravity_mps2          # R^T (0, 0, g)
         H = np.zeros((3, 6))
-        H[:, :3] = skew3(h)
+        H[:, :3] = skew(h)
         self._apply(accel - h, H, c.accel_gravity_sigma_mps2**2 * I3)
         return True
 

@@ -3,6 +3,8 @@
 Plain numpy rather than scipy's Rotation because the filters call these at kHz rates
 on single rotations, where scipy's object overhead dominates.
 """
+import math
+
 import numpy as np
 
 
@@ -35,7 +37,7 @@ def transform_points(T: np.ndarray, points: np.ndarray) -> np.ndarray:
 
 
 def skew(v) -> np.ndarray:
-    x, y, z = np.asarray(v, dtype=float).reshape(3)
+    x, y, z = float(v[0]), float(v[1]), float(v[2])
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
@@ -74,13 +76,18 @@ def matrix_to_quat_xyzw(R: np.ndarray) -> np.ndarray:
 
 
 def rotvec_to_matrix(rotvec) -> np.ndarray:
-    """Rodrigues' formula; exact near zero through the series of sin/x."""
-    v = np.asarray(rotvec, dtype=float).reshape(3)
-    theta = np.linalg.norm(v)
-    K = skew(v)
-    if theta < 1e-8:
-        return np.eye(3) + K + 0.5 * K @ K
-    return np.eye(3) + (np.sin(theta) / theta) * K + ((1 - np.cos(theta)) / theta**2) * K @ K
+    """Rodrigues' formula from Python floats (the filters call it per IMU sample); series near zero."""
+    x, y, z = float(rotvec[0]), float(rotvec[1]), float(rotvec[2])
+    t2 = x * x + y * y + z * z
+    if t2 < 1e-16:
+        a, b = 1.0 - t2 / 6.0, 0.5 - t2 / 24.0
+    else:
+        t = math.sqrt(t2)
+        a, b = math.sin(t) / t, (1.0 - math.cos(t)) / t2
+    return np.array([
+        [1.0 - b * (y * y + z * z), b * x * y - a * z, b * x * z + a * y],
+        [b * x * y + a * z, 1.0 - b * (x * x + z * z), b * y * z - a * x],
+        [b * x * z - a * y, b * y * z + a * x, 1.0 - b * (x * x + y * y)]])
 
 
 def matrix_to_rotvec(R: np.ndarray) -> np.ndarray:
