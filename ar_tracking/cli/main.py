@@ -72,6 +72,10 @@ def main(argv=None) -> int:
         return 2
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:
+        # `ar-tracking ... | head` closed stdout: not an error of ours, and nothing more to say.
+        sys.stderr.close()
+        return 141
 
 
 def print_json(document) -> None:

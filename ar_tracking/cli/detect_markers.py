@@ -1,0 +1,75 @@
+"""ar-tracking detect-markers: square markers in still images, with pose where a camera is given."""
+from pathlib import Path
+
+import cv2
+from tqdm import tqdm
+
+from ar_tracking.camera.model import load_camera_yaml
+from ar_tracking.cli.main import print_json
+from ar_tracking.errors import ArTrackingError
+from ar_tracking.markers.detect import BACKENDS
+from ar_tracking.markers.tracker import MarkerTracker, TrackerConfig, single_marker_name
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument('images', nargs='+', metavar='IMAGE', help='image files (any format OpenCV reads)')
+    parser.add_argument('--dictionary', required=True,
+                        help='OpenCV dictionary name (DICT_4X4_50 ... DICT_APRILTAG_36h11) or a custom dictionary YAML')
+    parser.add_argument('--backend', choices=BACKENDS, default='aruco', help='detector (default: aruco)')
+    parser.add_argument('--camera', help='ROS calibration YAML of the camera: adds each marker\'s pose')
+    parser.add_argument('--size', type=float, help='marker side (black border) in metres, with --camera')
+    parser.add_argument('--json', action='store_true', help='print one JSON document on stdout')
+
+
+def run(args) -> int:
+    if (args.camera is None) != (args.size is None):
+        raise ArTrackingError('--camera and --size go together: a pose needs both the camera and the marker size')
+    if args.size is not None and not args.size > 0:
+        raise ArTrackingError(f'--size {args.size} must be a positive length in metres')
+    camera = load_camera_yaml(args.camera) if args.camera else None
+    config = TrackerConfig(dictionary=args.dictionary, backend=args.backend, default_size_m=args.size or 1.0,
+                           flow_max_frames=0)
+    tracker = MarkerTracker(config)
+    report = []
+    for path in tqdm(args.images, desc='detect-markers', unit='image', disable=len(args.images) < 2):
+        image = cv2.imread(path, cv2.IMREAD_GRAYSCALE)
+        if image is None:
+            raise ArTrackingError(f'{path}: not an image OpenCV can read')
+        report.append({'path': path, 'detections': detect_one(tracker, image, camera, Path(path).name)})
+    if args.json:
+        print_json({'images': report})
+    else:
+        for entry in report:
+            print(f'{entry["path"]}: {len(entry["detections"])} marker(s)')
+            for d in entry['detections']:
+                where = ' '.join(f'({x:.2f},{y:.2f})' for x, y in d['corners'])
+                pose = d.get('pose')
+                at = '' if pose is None else ' at ({:.3f}, {:.3f}, {:.3f}) m'.format(
+                    *(row[3] for row in pose['T_camera_marker'][:3]))
+                print(f'  id {d["id"]}: {where}{at}')
+    return 0
+
+
+def detect_one(tracker: MarkerTracker, image, camera, name: str) -> list[dict]:
+    if camera is None:
+        _, detections = tracker.detect(image)
+        return [_detection_json(d) for d in detections]
+    if (camera.width, camera.height) != (image.shape[1], image.shape[0]):
+        raise ArTrackingError(f'{name}: image is {image.shape[1]}x{image.shape[0]} but the camera is '
+                              f'{camera.width}x{camera.height}')
+    tracker.reset()  # the images are not a sequence: no history from one to the next
+    result = tracker.process(image, camera, 0)
+    poses = {t.name: t for t in result.targets}
+    out = []
+    for d in result.detections:
+        entry = _detection_json(d)
+        target = poses.get(single_marker_name(d.marker_id))
+        if target is not None:
+            entry['pose'] = {'T_camera_marker': target.T_camera_target.tolist(),
+                             'covariance': target.covariance.tolist()}
+        out.append(entry)
+    return out
+
+
+def _detection_json(d) -> dict:
+    return {'id': d.marker_id, 'corners': d.corners_px.tolist(), 'margin': d.margin}

@@ -1,0 +1,138 @@
+"""Marker dictionaries by OpenCV name, and custom binary dictionaries from YAML.
+
+Whatever the backend, a dictionary is named as OpenCV names it (``DICT_4X4_50`` ...
+``DICT_APRILTAG_36h11``). A custom dictionary is a YAML file::
+
+    name: course_5x5
+    marker_size_bits: 5        # the inner bit grid is 5 x 5
+    border_bits: 1             # black border width, in bits
+    max_correction_bits: 1     # bit errors corrected on read-out
+    markers:                   # id -> rows of the bit grid, top row first, 1 = white
+      0: ["10011", "00000", "11010", "01101", "10100"]
+
+The id of a marker is its key; ids need not be consecutive.
+"""
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import yaml
+
+from ar_tracking.markers import MarkerConfigError
+
+# AprilTag 3 family of each OpenCV AprilTag dictionary.
+APRILTAG_FAMILIES = {
+    'DICT_APRILTAG_16h5': 'tag16h5',
+    'DICT_APRILTAG_25h9': 'tag25h9',
+    'DICT_APRILTAG_36h10': 'tag36h10',
+    'DICT_APRILTAG_36h11': 'tag36h11',
+}
+
+
+def predefined_names() -> list[str]:
+    """Every predefined dictionary OpenCV knows, in OpenCV's own spelling."""
+    names = [n for n in dir(cv2.aruco) if n.startswith('DICT_') and isinstance(getattr(cv2.aruco, n), int)]
+    # OpenCV also exports upper-case aliases (DICT_APRILTAG_36H11); keep the documented spelling.
+    by_lower = {}
+    for n in names:
+        if n.lower() not in by_lower or n != n.upper():
+            by_lower[n.lower()] = n
+    return sorted(by_lower.values())
+
+
+@dataclass
+class MarkerDictionary:
+    """A set of coded square markers: the cv2 dictionary plus what the detectors need."""
+    name: str
+    cv_dictionary: object  # cv2.aruco.Dictionary
+    marker_size_bits: int
+    border_bits: int = 1
+    # id in the dictionary (row of cv_dictionary) -> id the user gave; identity for predefined ones.
+    ids: tuple = ()
+
+    @property
+    def apriltag_family(self) -> str | None:
+        return APRILTAG_FAMILIES.get(self.name)
+
+    @property
+    def size(self) -> int:
+        return len(self.ids)
+
+    def marker_image(self, marker_id: int, side_px: int) -> np.ndarray:
+        """The printed marker (with its black border), uint8, side_px x side_px."""
+        if marker_id not in self.ids:
+            raise MarkerConfigError(f'dictionary {self.name}: no marker with id {marker_id}')
+        index = self.ids.index(marker_id)
+        return cv2.aruco.generateImageMarker(self.cv_dictionary, index, side_px, borderBits=self.border_bits)
+
+
+def get_dictionary(name: str) -> MarkerDictionary:
+    """A predefined dictionary by its OpenCV name, e.g. ``DICT_4X4_50`` or ``DICT_APRILTAG_36h11``."""
+    value = getattr(cv2.aruco, name, None) if name.startswith('DICT_') else None
+    if not isinstance(value, int):
+        raise MarkerConfigError(f'unknown marker dictionary {name!r}; OpenCV names are {", ".join(predefined_names())}'
+                                ' (or give a custom dictionary YAML file)')
+    cv_dict = cv2.aruco.getPredefinedDictionary(value)
+    canonical = next((n for n in APRILTAG_FAMILIES if n.lower() == name.lower()), name)
+    return MarkerDictionary(name=canonical, cv_dictionary=cv_dict, marker_size_bits=int(cv_dict.markerSize),
+                            ids=tuple(range(cv_dict.bytesList.shape[0])))
+
+
+def load_custom_dictionary(path) -> MarkerDictionary:
+    """Read a custom binary dictionary (see the module docstring)."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise MarkerConfigError(f'{path}: cannot read dictionary ({exc.strerror})') from exc
+    except yaml.YAMLError as exc:
+        raise MarkerConfigError(f'{path}: not valid YAML ({exc})') from exc
+    if not isinstance(data, dict) or not isinstance(data.get('markers'), dict) or not data['markers']:
+        raise MarkerConfigError(f'{path}: expected a mapping with marker_size_bits and a non-empty "markers" mapping')
+    bits = data.get('marker_size_bits')
+    if not isinstance(bits, int) or bits < 2:
+        raise MarkerConfigError(f'{path}: marker_size_bits must be an integer >= 2, got {bits!r}')
+    border = data.get('border_bits', 1)
+    if not isinstance(border, int) or border < 1:
+        raise MarkerConfigError(f'{path}: border_bits must be an integer >= 1, got {border!r}')
+    grids, ids = [], []
+    for marker_id, rows in data['markers'].items():
+        if not isinstance(marker_id, int) or marker_id < 0:
+            raise MarkerConfigError(f'{path}: marker id {marker_id!r} is not a non-negative integer')
+        try:
+            grid = np.array([[int(c) for c in str(row)] for row in rows], dtype=np.uint8)
+        except (TypeError, ValueError) as exc:
+            raise MarkerConfigError(f'{path}: marker {marker_id}: rows must be strings of 0 and 1') from exc
+        if grid.shape != (bits, bits) or grid.max() > 1:
+            raise MarkerConfigError(f'{path}: marker {marker_id}: expected {bits} rows of {bits} bits (0/1), '
+                                    f'got shape {grid.shape}')
+        grids.append(grid)
+        ids.append(marker_id)
+    _check_distinct(path, ids, grids)
+    correction = data.get('max_correction_bits', 0)
+    if not isinstance(correction, int) or correction < 0:
+        raise MarkerConfigError(f'{path}: max_correction_bits must be a non-negative integer')
+    bytes_list = np.concatenate([cv2.aruco.Dictionary.getByteListFromBits(g) for g in grids], axis=0)
+    cv_dict = cv2.aruco.Dictionary(bytes_list, bits, correction)
+    return MarkerDictionary(name=str(data.get('name', path.stem)), cv_dictionary=cv_dict,
+                            marker_size_bits=bits, border_bits=border, ids=tuple(ids))
+
+
+def _check_distinct(path, ids, grids) -> None:
+    """Two codes equal under some rotation would be read as each other: refuse them."""
+    seen = {}
+    for marker_id, grid in zip(ids, grids):
+        for k in range(4):
+            key = np.rot90(grid, k).tobytes()
+            if key in seen and seen[key] != marker_id:
+                raise MarkerConfigError(f'{path}: markers {seen[key]} and {marker_id} have the same code '
+                                        f'(rotated by {90 * k} deg)')
+        seen[grid.tobytes()] = marker_id
+
+
+def resolve_dictionary(name_or_path: str) -> MarkerDictionary:
+    """An OpenCV name, or the path of a custom dictionary YAML file."""
+    if name_or_path.endswith(('.yaml', '.yml')):
+        return load_custom_dictionary(name_or_path)
+    return get_dictionary(name_or_path)

@@ -1,0 +1,23 @@
+marker_tracker:
+  ros__parameters:
+    dictionary: DICT_4X4_50
+    backend: aruco                 # or apriltag (AprilTag dictionaries only)
+    corner_refinement: subpix      # or edges (more accurate, see the README), contour, apriltag, none
+    quad_decimate: 1.0
+    default_size_m: 0.1
+    marker_sizes: ""               # e.g. "3:0.05,7:0.2"
+    marker_ids: ""                 # empty: every id not in a map
+    unknown_ids: ignore            # or report
+    targets_file: ""               # e.g. params/markers/example_map.yaml
+    image_is_rectified: false
+    image_transport: raw           # or compressed
+    ambiguity_memory_frames: 10.0
+    inlier_threshold_px: 3.0
+    continuity_timeout_s: 0.5
+    corner_sigma_px: 0.2
+    pool_corner_noise: false
+    flow_max_frames: 3
+    sync_slop_ms: 0.0
+    sync_max_wait_ms: 200.0
+    publish_debug_image: false
+    diagnostics_period_s: 1.0
