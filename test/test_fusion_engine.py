@@ -34,7 +34,8 @@ def feed(engine, imu, vision, events):
     for _, _, kind, stamp, k in events:
         if kind == 'imu':
             out = engine.add_imu(stamp, imu.gyro[k], imu.accel[k])
-            outputs[stamp] = out.T_world_output
+            if out is not None:      # None until the first vision fix: no pose is made up
+                outputs[stamp] = out.T_world_output
         else:
             engine.add_vision_camera(stamp, vision.T_world_camera[k], vision.covariance)
     return outputs
@@ -67,7 +68,7 @@ def test_duplicates_old_stamps_and_time_jumps(walk10):
     # A bag played again from its start: far before the newest stamp -> reset, no error.
     out = engine.add_imu(int(imu.stamps_ns[0]), imu.gyro[0], imu.accel[0])
     assert engine.counts['resets'] == 1
-    assert np.all(np.isfinite(out.T_world_output))
+    assert out is None and engine.counts['outputs_before_fix'] >= 1     # no pose until a new fix
     # And a forward jump far beyond the newest stamp resets too.
     engine.add_imu(int(imu.stamps_ns[0]) + 100 * NS, imu.gyro[0], imu.accel[0])
     assert engine.counts['resets'] == 2

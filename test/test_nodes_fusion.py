@@ -103,8 +103,11 @@ def test_fused_camera_pose_at_the_imu_rate(ros_context, tmp_path, streams, conve
         node.publish_diagnostics()
         replay.settle()
         out = replay.outputs
-    assert len(out['/fusion/odom']) == len(out['/fusion/pose']) == len(imu.stamps_ns)
     poses = [pose_with_covariance_to_pose(m) for m in out['/fusion/pose']]
+    # One output per IMU sample from the first vision fix on; none before it (no made-up pose).
+    first_fix = int(vision.stamps_ns[0])
+    assert len(out['/fusion/odom']) == len(poses)
+    assert [p.stamp_ns for p in poses] == [int(s) for s in imu.stamps_ns if s > first_fix]   # IMU before vision at equal stamps
     assert poses[-1].frame_id == 'world'
     odom = odometry_to_state(out['/fusion/odom'][-1])
     assert (odom.frame_id, odom.child_frame_id, odom.stamp_ns) == ('world', 'camera_optical_frame', poses[-1].stamp_ns)
@@ -169,7 +172,7 @@ def test_bad_input_is_counted_and_the_output_stays_finite(ros_context, tmp_path,
                 make, _ = list(BAD.values())[(k // 40) % len(BAD)]
                 replay.publish(*make(stamp + 2, imu, vision))
         poses = [pose_with_covariance_to_pose(m) for m in replay.outputs['/fusion/pose']]
-    assert len(poses) == 300
+    assert [p.stamp_ns for p in poses] == [int(s) for s in imu.stamps_ns[1:300]]   # first fix after sample 0
     assert all(np.all(np.isfinite(p.T)) and np.all(np.isfinite(p.covariance)) for p in poses)
     expected = {}
     for k in range(300):
@@ -190,7 +193,7 @@ def test_imu_ekf_feeds_fusion_in_one_graph(ros_context, tmp_path, streams):
         for topic, msg in messages(imu, None, vision, camera_in_world(scenario)):
             replay.publish(topic, msg)
         poses = [pose_with_covariance_to_pose(m) for m in replay.outputs['/fusion/pose']]
-    assert len(poses) == len(imu.stamps_ns)
+    assert [p.stamp_ns for p in poses] == [int(s) for s in imu.stamps_ns if s > vision.stamps_ns[0]]
     stamps = np.array([p.stamp_ns for p in poses])
     truth = scenario.camera_trajectory.poses(stamps / NS)
     tracking = (stamps > 0.5 * NS) & (stamps < 3.0 * NS)

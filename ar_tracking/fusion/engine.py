@@ -266,7 +266,9 @@ class FusionEngine:
         idx = bisect.bisect_left([e.key for e in self._events], event.key) if self._events and \
             stamp_ns < self._events[-1].stamp_ns else len(self._events)
         for e in self._events[max(0, idx - 8):idx + 8]:
-            if e.stamp_ns == stamp_ns and e.kind == kind:
+            # Several targets seen in one frame share its stamp: for vision only a repeat of the
+            # same measurement is a duplicate.
+            if e.stamp_ns == stamp_ns and e.kind == kind and (kind != 'vision' or _same(e.data, data)):
                 raise FusionInputError(f'{kind}: duplicated stamp {stamp_ns}')
         if kind == 'imu':
             self._track_rate(stamp_ns)
@@ -398,9 +400,13 @@ class FusionEngine:
             self._result('gps', m.filter.update_position(p_world, cov_world, c.gps_lever_arm_body), first)
 
     # --- output -------------------------------------------------------------------------------
-    def _output(self, stamp_ns: int, snapshot) -> FusedOutput:
+    def _output(self, stamp_ns: int, snapshot) -> FusedOutput | None:
         c = self.config
-        s, _, last_imu = snapshot[:3]
+        s, _, last_imu, position_set = snapshot[:4]
+        if not position_set:
+            # No vision, GPS or configured start yet: a pose at the origin would be made up.
+            self._count('outputs_before_fix')
+            return None
         source = self.source
         T_world_body = make_transform(s.R, s.p)
         correction = np.zeros(3)
@@ -442,3 +448,6 @@ class FusionEngine:
         self._last_output = out
         return out
 
+
+def _same(a: tuple, b: tuple) -> bool:
+    return all(np.array_equal(x, y) for x, y in zip(a, b))
