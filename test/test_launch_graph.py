@@ -135,3 +135,11 @@ def test_the_stack_graph_loads_once_every_node_has_its_param_file():
     graph = load_graph(stack)
     assert [n.fqn for n in graph.nodes] == ['/camera/camera_capture', '/marker_tracker', '/markerless_tracker',
                                             '/imu_ekf', '/fusion', '/overlay']
+
+
+def test_dirname_in_parameter_strings_is_the_graph_folder(tmp_path):
+    from ar_tracking.launch.graph import load_graph
+    (tmp_path / 'g.yaml').write_text(
+        'nodes:\n  - executable: relay\n    parameters: {message_type: "$(dirname)/x", n: 3, l: ["$(dirname)/a"]}\n')
+    spec = load_graph(tmp_path / 'g.yaml').nodes[0]
+    assert spec.parameters == {'message_type': f'{tmp_path.resolve()}/x', 'n': 3, 'l': [f'{tmp_path.resolve()}/a']}

@@ -7,6 +7,7 @@
         param_files: [relay.yaml]    # ROS parameter files, relative to the graph file
         parameters: {message_type: std_msgs/msg/String}   # override the files
         remaps: {input: /chatter, output: /chatter_relayed}
+        # In parameter strings, $(dirname) is the graph file's folder (as in ROS 2 launch files).
         respawn: false               # --processes: restart the node when it exits
         respawn_delay: 1.0           # seconds before the restart
 
@@ -175,8 +176,16 @@ def _node_spec(entry, index: int, folder: Path, scripts: dict) -> NodeSpec:
         raise GraphError(f'{where}: respawn_delay must be a number of seconds >= 0, got {delay!r}')
     return NodeSpec(executable, name, _namespace(entry.get('namespace', '/'), where),
                     _param_files(entry.get('param_files', []), folder, where),
-                    _parameters(entry.get('parameters', {}), where), _remaps(entry.get('remaps', {}), where),
+                    _substitute(_parameters(entry.get('parameters', {}), where), folder), _remaps(entry.get('remaps', {}), where),
                     respawn, float(delay))
+
+
+def _substitute(parameters: dict, folder: Path) -> dict:
+    """$(dirname) in string values: files next to the graph, wherever it is started from."""
+    def sub(value):
+        return value.replace('$(dirname)', str(folder.resolve())) if isinstance(value, str) else value
+    return {key: [sub(v) for v in value] if isinstance(value, list) else sub(value)
+            for key, value in parameters.items()}
 
 
 def _namespace(namespace, where: str) -> str:

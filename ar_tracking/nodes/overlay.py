@@ -13,12 +13,14 @@ from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 from visualization_msgs.msg import MarkerArray
 
 from ar_tracking.errors import ArTrackingError
+from ar_tracking.geometry import invert_transform, make_transform, quat_xyzw_to_matrix
 from ar_tracking.meshes import load_mesh
 from ar_tracking.nodes.common import DiagnosedNode, declare, run_node
 from ar_tracking.nodes.image_input import ImageInput
 from ar_tracking.overlay.compose import OverlayFrame, OverlayOptions, compose, relative_measurement
 from ar_tracking.overlay.frame_sync import FrameSync
 from ar_tracking.overlay.wireframe import build_edge_graph
+from ar_tracking.targets import TrackedTarget
 from msg_adapters.camera_info import camera_info_to_model
 from msg_adapters.errors import MessageError
 from msg_adapters.image import array_to_compressed, array_to_image
@@ -49,7 +51,17 @@ class OverlayNode(DiagnosedNode):
                                       'Draw hidden model edges dashed in amber (else in the model colour)'))
         pairs = declare(self, 'measure_pairs', [''], "Distances to draw: 'target_a:target_b' per entry",
                         read_only=True)
+        world_names = declare(self, 'world_targets', [''],
+                              'Targets with a known world pose, drawn through the fused camera pose while no '
+                              'tracker sees them', read_only=True)
+        world_poses = declare(self, 'world_target_poses', [0.0],
+                              'x y z qx qy qz qw (world frame) per world target', read_only=True)
+        world_sizes = declare(self, 'world_target_sizes_m', [0.0], 'Outline size per world target', read_only=True)
+        self.fused_max_age_ns = int(declare(self, 'fused_max_age_ms', 50.0,
+                                            'Oldest fused pose used to place a world target', low=0.0,
+                                            high=1000.0) * 1e6)
         self.edge_graphs = {}       # (mesh URI, scale) -> EdgeGraph, or the load error
+        self.world_targets = world_targets(world_names, world_poses, world_sizes)
         self.pairs = [tuple(p.split(':', 1)) for p in filter(None, pairs)]
         if any(len(p) != 2 for p in self.pairs):
             raise ArTrackingError(f'measure_pairs {pairs!r}: each entry must be target_a:target_b')
@@ -134,7 +146,13 @@ class OverlayNode(DiagnosedNode):
                     alerts.append(graph)
                 else:
                     models[t.name] = (graph, t.extra['T_target_model'])
-        frame = OverlayFrame(image=image, camera=camera, targets=targets, models=models,
+        seen = {t.name for t in targets if t.T_camera_target is not None and t.state != 'lost'}
+        fused = self.fused_at(ready.stamp_ns)
+        predicted = [] if fused is None else [
+            TrackedTarget(name, ready.stamp_ns, invert_transform(fused.pose.T) @ T_world_target, size_m=size,
+                          source='fused pose') for name, (T_world_target, size) in self.world_targets.items()
+            if name not in seen]
+        frame = OverlayFrame(image=image, camera=camera, targets=targets, models=models, predicted=predicted,
                              measurements=measurements, status=status, alerts=alerts)
         drawn = compose(frame, self.options)
         self.pub_image.publish(array_to_image(drawn, 'bgr8', ready.stamp_ns, 'camera_optical_frame'))
@@ -156,12 +174,19 @@ class OverlayNode(DiagnosedNode):
                 self.edge_graphs[key] = f'mesh {uri}: {exc}'
         return self.edge_graphs[key]
 
+    def fused_at(self, stamp_ns: int):
+        """The newest fused state at or before the frame, if recent enough to place things with."""
+        for state in reversed(self.fused):
+            if state.pose.stamp_ns <= stamp_ns:
+                return state if stamp_ns - state.pose.stamp_ns <= self.fused_max_age_ns else None
+        return None
+
     def status_lines(self, stamp_ns: int) -> list:
         lines = []
-        fused = [s for s in self.fused if s.pose.stamp_ns <= stamp_ns]
-        if fused:
-            p = fused[-1].pose.T[:3, 3] * 1000.0
-            lines.append(f'fused camera  x {p[0]:8.1f}  y {p[1]:8.1f}  z {p[2]:8.1f} mm  ({fused[-1].pose.frame_id})')
+        fused = self.fused_at(stamp_ns)
+        if fused is not None:
+            p = fused.pose.T[:3, 3] * 1000.0
+            lines.append(f'fused camera  x {p[0]:8.1f}  y {p[1]:8.1f}  z {p[2]:8.1f} mm  ({fused.pose.frame_id})')
         if len(self.frame_times) > 1:
             span_s = (self.frame_times[-1][0] - self.frame_times[0][0]) * 1e-9
             if span_s > 0:
@@ -170,6 +195,22 @@ class OverlayNode(DiagnosedNode):
 
     def diagnostic_values(self) -> dict:
         return {**{f'sync_{k}': v for k, v in self.sync.counts.items()}, 'latency_ms': round(self.latency_ms, 2)}
+
+
+def world_targets(names, poses, sizes) -> dict:
+    """name -> (T_world_target, size_m) from the flat parameter lists."""
+    names = [n for n in names if n]
+    if not names:
+        return {}
+    if len(poses) != 7 * len(names) or len(sizes) != len(names):
+        raise ArTrackingError(f'world_targets: {len(names)} names need {7 * len(names)} numbers in '
+                              f'world_target_poses and {len(names)} in world_target_sizes_m, got {len(poses)} '
+                              f'and {len(sizes)}')
+    out = {}
+    for k, name in enumerate(names):
+        x, y, z, qx, qy, qz, qw = poses[7 * k:7 * k + 7]
+        out[name] = (make_transform(quat_xyzw_to_matrix([qx, qy, qz, qw]), [x, y, z]), float(sizes[k]))
+    return out
 
 
 def main(args=None) -> int:

@@ -32,6 +32,8 @@ class OverlayFrame:
     image: np.ndarray
     camera: CameraModel | None
     targets: list = field(default_factory=list)          # TrackedTarget
+    # Targets placed through the fused camera pose (world targets the trackers do not see now).
+    predicted: list = field(default_factory=list)        # TrackedTarget
     models: dict = field(default_factory=dict)           # target name -> (EdgeGraph, T_target_model)
     measurements: list = field(default_factory=list)     # Measurement
     status: list = field(default_factory=list)           # extra panel lines (str)
@@ -69,6 +71,12 @@ def compose(frame: OverlayFrame, options: OverlayOptions = OverlayOptions()) -> 
             corners = camera.project(marker_corners_camera(target.T_camera_target, target.size_m))
             draw_marker_outline(image, corners, f'{target.name}', colour)
         draw_axes(image, camera, target.T_camera_target, options.axes_length_m)
+    for target in frame.predicted:
+        lines.append(PanelLine(f'{target.name}  [not seen: placed by {target.source}]', AMBER))
+        if camera is not None and target.T_camera_target[2, 3] > 0:
+            corners = camera.project(marker_corners_camera(target.T_camera_target, target.size_m))
+            draw_marker_outline(image, corners, f'{target.name} ({target.source})', AMBER, dashed=True)
+            draw_axes(image, camera, target.T_camera_target, options.axes_length_m, thickness=1)
     if camera is not None:
         for m in frame.measurements:
             draw_measurement(image, camera, m.p_camera_a, m.p_camera_b, m.label, CYAN)

@@ -62,10 +62,10 @@ def draw_polyline(image, points_px, colour, thickness=2, closed=True, dashed=Fal
             cv2.line(image, tuple(_fixed(p)), tuple(_fixed(q)), colour, thickness, cv2.LINE_AA, SHIFT)
 
 
-def draw_marker_outline(image, corners_px, label: str, colour=GREEN, thickness=2) -> None:
+def draw_marker_outline(image, corners_px, label: str, colour=GREEN, thickness=2, dashed=False) -> None:
     """Outline in corner order; the first corner (top-left as printed) gets a dot, so flips are visible."""
     corners_px = np.asarray(corners_px, dtype=float).reshape(-1, 2)
-    draw_polyline(image, corners_px, colour, thickness)
+    draw_polyline(image, corners_px, colour, thickness, dashed=dashed)
     cv2.circle(image, tuple(_fixed(corners_px[0])), 4 * _SCALE, colour, -1, cv2.LINE_AA, SHIFT)
     anchor = corners_px[0] + np.array([4.0, -6.0])
     put_text(image, label, anchor, colour)
@@ -82,10 +82,15 @@ def draw_axes(image, camera: CameraModel, T_camera_frame: np.ndarray, length_m: 
 
 
 def put_text(image, text: str, origin_px, colour=WHITE, scale=0.5) -> None:
-    """Text with a dark halo, legible on any background."""
-    org = tuple(int(round(v)) for v in origin_px)
-    cv2.putText(image, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 3, cv2.LINE_AA)
-    cv2.putText(image, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, colour, 1, cv2.LINE_AA)
+    """Text with a dark halo, legible on any background.
+
+    The halo is the same thin text shifted by a pixel: Hershey glyphs drawn thicker also
+    advance further, so a thick halo drifts off the letters along the line.
+    """
+    x, y = (int(round(v)) for v in origin_px)
+    for dx, dy in ((-1, 0), (1, 0), (0, -1), (0, 1), (1, 1)):
+        cv2.putText(image, text, (x + dx, y + dy), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(image, text, (x, y), cv2.FONT_HERSHEY_SIMPLEX, scale, colour, 1, cv2.LINE_AA)
 
 
 @dataclass

@@ -16,6 +16,7 @@ from tqdm import tqdm
 
 from ar_tracking.bag import BagWriter
 from ar_tracking.camera.model import load_camera_yaml, save_camera_yaml
+from ar_tracking.resources import data_path
 from ar_tracking.sim.scenario import Scenario
 from ar_tracking.sim.scene import render_frame
 from ar_tracking.sim.sensors import gps_series, imu_covariances, imu_series, mocap_series
@@ -151,7 +152,7 @@ def scenario_from_bag(reader, base_dir=None) -> Scenario:
         where = getattr(reader, 'path', 'bag')
         raise ScenarioError(f'{where}: not made by ar-tracking simulate (no {CUSTOM_SCENARIO} in custom_data)')
     if base_dir is None:
-        base_dir = Path(__file__).resolve().parents[2] / 'bags' / 'scenarios'
+        base_dir = data_path('bags/scenarios')
     model = None
     if custom.get(CUSTOM_CAMERA_INFO):
         with tempfile.TemporaryDirectory() as tmp:

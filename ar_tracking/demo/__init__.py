@@ -1,0 +1,1 @@
+"""The demo: the whole stack over a recorded bag in one process, judged against its truth."""

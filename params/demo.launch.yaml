@@ -1,0 +1,31 @@
+# The stack the demo replays its bag through (`ar-tracking demo`); also runnable live with
+# `ar-tracking launch params/demo.launch.yaml` next to `ar-tracking bag play bags/demo`.
+# Two marker trackers because the scene prints two dictionaries: a 4x4 ArUco marker and an
+# AprilTag 36h11 map.
+nodes:
+  - executable: marker_tracker
+    param_files: [marker_tracker.yaml]
+    parameters: {dictionary: DICT_4X4_50, marker_ids: '7', default_size_m: 0.1, corner_refinement: edges,
+                 image_transport: compressed}
+  - executable: marker_tracker
+    name: tag_tracker
+    param_files: [marker_tracker.yaml]
+    parameters: {dictionary: DICT_APRILTAG_36h11, backend: apriltag, targets_file: $(dirname)/demo/tags_map.yaml,
+                 image_transport: compressed}
+    remaps: {markers/targets: markers/tags/targets}
+  - executable: imu_ekf
+    param_files: [imu_ekf.yaml]
+  - executable: fusion
+    param_files: [fusion.yaml]
+    parameters:
+      vision_topics: ['/markers/marker_7/pose', '/markers/map/pose']
+      vision_target_poses: [0.2, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+  - executable: overlay
+    param_files: [overlay.yaml]
+    parameters:
+      image_transport: compressed
+      target_topics: ['/markers/targets', '/markers/tags/targets']
+      # Where the scene's targets are (as fusion knows them), drawn through the fused pose when unseen.
+      world_targets: [marker_7, map]
+      world_target_poses: [0.2, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+      world_target_sizes_m: [0.1, 0.18]
