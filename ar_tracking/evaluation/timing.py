@@ -64,7 +64,11 @@ def estimate_offset(truth_stamps_ns, truth_positions, estimate_stamps_ns, estima
         r -= r.mean()   # a constant position bias between the streams is not a time offset
         return float(r @ r)
 
-    fine = minimize_scalar(cost, bounds=(coarse_s - 2 * grid_ms * 1e-3, coarse_s + 2 * grid_ms * 1e-3),
+    # Linear interpolation makes the grid velocities staircases of the sample period, whose
+    # correlation is flat over about one period: the fine search must reach that far.
+    period_s = max(np.median(np.diff(truth_s)), np.median(np.diff(est_s)))
+    half_window_s = max(2 * grid_ms * 1e-3, 1.5 * period_s)
+    fine = minimize_scalar(cost, bounds=(coarse_s - half_window_s, coarse_s + half_window_s),
                            method='bounded', options={'xatol': 1e-7})
     offset_s = float(fine.x)
     residual = np.interp(t_eval + offset_s, est_s, est_x) - x_eval
