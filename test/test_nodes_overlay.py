@@ -49,7 +49,7 @@ def _outline_fit(image, base_value, target):
         s = (p - a) @ u / length
         perp = (p - a) @ n
         band = (s > 0.15) & (s < 0.85) & (np.abs(perp) < 3.0)
-        offsets.append(abs(perp[band].mean()))
+        offsets.append(abs(perp[band].mean()) if band.any() else np.inf)
         for t in np.linspace(0.15, 0.85, 40):
             q = a + t * d
             covered.append(np.min(np.linalg.norm(p - q, axis=1)) <= 1.0)

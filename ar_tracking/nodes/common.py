@@ -7,6 +7,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
 from ar_tracking.errors import ArTrackingError
@@ -74,6 +75,10 @@ def run_node(node_class, args=None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except _rclpy.RCLError:
+        if rclpy.ok():
+            raise
+        # SIGINT/SIGTERM arrived while the node was still being built: a clean stop, not a crash.
     except (ArTrackingError, ParameterException) as exc:
         # Bad configuration at start-up (ours, or a parameter rclpy refused): one clear line, non-zero exit.
         print(f'{node_class.__name__}: {exc}', file=sys.stderr)

@@ -24,7 +24,8 @@ SHIFT = 4
 _SCALE = 1 << SHIFT
 
 
-def _fixed(points) -> np.ndarray:
+def fixed_point(points) -> np.ndarray:
+    """Pixel coordinates in cv2's fixed point (SHIFT fractional bits), for subpixel drawing."""
     return np.round(np.asarray(points, dtype=float) * _SCALE).astype(np.int32)
 
 
@@ -50,7 +51,7 @@ def draw_polyline(image, points_px, colour, thickness=2, closed=True, dashed=Fal
     if len(points_px) < 2 or not np.all(np.isfinite(points_px)):
         return
     if not dashed:
-        cv2.polylines(image, [_fixed(points_px)], closed, colour, thickness, cv2.LINE_AA, SHIFT)
+        cv2.polylines(image, [fixed_point(points_px)], closed, colour, thickness, cv2.LINE_AA, SHIFT)
         return
     segments = np.vstack([points_px, points_px[:1]]) if closed else points_px
     for a, b in zip(segments[:-1], segments[1:]):
@@ -59,14 +60,14 @@ def draw_polyline(image, points_px, colour, thickness=2, closed=True, dashed=Fal
         for k in range(0, n, 2):
             p = a + (b - a) * (k / n)
             q = a + (b - a) * (min(k + 1, n) / n)
-            cv2.line(image, tuple(_fixed(p)), tuple(_fixed(q)), colour, thickness, cv2.LINE_AA, SHIFT)
+            cv2.line(image, tuple(fixed_point(p)), tuple(fixed_point(q)), colour, thickness, cv2.LINE_AA, SHIFT)
 
 
 def draw_marker_outline(image, corners_px, label: str, colour=GREEN, thickness=2, dashed=False) -> None:
     """Outline in corner order; the first corner (top-left as printed) gets a dot, so flips are visible."""
     corners_px = np.asarray(corners_px, dtype=float).reshape(-1, 2)
     draw_polyline(image, corners_px, colour, thickness, dashed=dashed)
-    cv2.circle(image, tuple(_fixed(corners_px[0])), 4 * _SCALE, colour, -1, cv2.LINE_AA, SHIFT)
+    cv2.circle(image, tuple(fixed_point(corners_px[0])), 4 * _SCALE, colour, -1, cv2.LINE_AA, SHIFT)
     anchor = corners_px[0] + np.array([4.0, -6.0])
     put_text(image, label, anchor, colour)
 
@@ -78,7 +79,7 @@ def draw_axes(image, camera: CameraModel, T_camera_frame: np.ndarray, length_m: 
         return
     uv = camera.project(pts)
     for k in range(3):
-        cv2.line(image, tuple(_fixed(uv[0])), tuple(_fixed(uv[k + 1])), AXIS_COLOURS[k], thickness, cv2.LINE_AA, SHIFT)
+        cv2.line(image, tuple(fixed_point(uv[0])), tuple(fixed_point(uv[k + 1])), AXIS_COLOURS[k], thickness, cv2.LINE_AA, SHIFT)
 
 
 def put_text(image, text: str, origin_px, colour=WHITE, scale=0.5) -> None:
@@ -129,9 +130,9 @@ def draw_measurement(image, camera: CameraModel, p_camera_a, p_camera_b, label: 
     if np.any(pts[:, 2] <= 1e-3):
         return
     uv = camera.project(pts)
-    cv2.line(image, tuple(_fixed(uv[0])), tuple(_fixed(uv[1])), colour, 2, cv2.LINE_AA, SHIFT)
+    cv2.line(image, tuple(fixed_point(uv[0])), tuple(fixed_point(uv[1])), colour, 2, cv2.LINE_AA, SHIFT)
     for p in uv:
-        cv2.circle(image, tuple(_fixed(p)), 3 * _SCALE, colour, -1, cv2.LINE_AA, SHIFT)
+        cv2.circle(image, tuple(fixed_point(p)), 3 * _SCALE, colour, -1, cv2.LINE_AA, SHIFT)
     put_text(image, label, uv.mean(axis=0) + np.array([6.0, -6.0]), colour)
 
 

@@ -9,10 +9,11 @@ that part visible without hiding which edges the camera can really see.
 """
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from ar_tracking.camera import CameraModel
-from ar_tracking.overlay.draw import draw_polyline
+from ar_tracking.overlay.draw import SHIFT, fixed_point
 from ar_tracking.render.raster import rasterize
 
 # A sample hidden by less than this (relative depth) is on the surface it belongs to.
@@ -29,6 +30,7 @@ class EdgeGraph:
     edge_faces: np.ndarray       # (E, 2) face indices
     crease: np.ndarray           # (E,) bool: drawn in every view
     face_normals: np.ndarray     # (F, 3)
+    closed: bool                 # every edge has two faces: back faces never show
 
 
 def build_edge_graph(vertices, faces, crease_deg: float = 25.0) -> EdgeGraph:
@@ -49,61 +51,70 @@ def build_edge_graph(vertices, faces, crease_deg: float = 25.0) -> EdgeGraph:
     cos = np.ones(len(uniq))
     cos[two] = np.einsum('ij,ij->i', normals[edge_faces[two, 0]], normals[edge_faces[two, 1]])
     crease = (~two) | (cos < np.cos(np.radians(crease_deg)))
-    return EdgeGraph(vertices, faces, uniq, edge_faces, crease, normals)
+    return EdgeGraph(vertices, faces, uniq, edge_faces, crease, normals, bool(two.all()))
 
 
 def visible_edges(graph: EdgeGraph, camera: CameraModel, T_camera_model: np.ndarray, depth=None):
     """Sampled edges as (points_px (N, 2), visible (N,) bool) per drawn edge.
 
     ``depth`` is a z-buffer in ideal-pixel coordinates (e.g. with other objects composited);
-    by default the mesh's own.
+    by default the mesh's own. All edges are sampled and tested in one batch: a CAD model
+    has hundreds of feature edges, and a loop over them costs more than the z-buffer.
     """
     R, t = T_camera_model[:3, :3], T_camera_model[:3, 3]
     v_cam = graph.vertices @ R.T + t
     if np.any(v_cam[:, 2] <= 1e-3):
         return []
-    ideal = (v_cam[:, :2] / v_cam[:, 2:3]) * [camera.fx, camera.fy] + [camera.cx, camera.cy]
-    if depth is None:
-        depth, _ = rasterize(ideal, v_cam[:, 2], graph.faces, camera.width, camera.height)
+    focal, centre = np.array([camera.fx, camera.fy]), np.array([camera.cx, camera.cy])
+    ideal = (v_cam[:, :2] / v_cam[:, 2:3]) * focal + centre
     centres = v_cam[graph.faces].mean(axis=1)
     front = np.einsum('ij,ij->i', graph.face_normals @ R.T, -centres) > 0
+    if depth is None:
+        # A closed surface is seen only through its front faces: half the triangles to draw.
+        depth, _ = rasterize(ideal, v_cam[:, 2], graph.faces, camera.width, camera.height,
+                             face_mask=front if graph.closed else None)
+    # An edge lies on the border of its own faces: compare with the nearest surface around it.
+    nearest = cv2.erode(depth, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_REPLICATE)
     f0, f1 = graph.edge_faces[:, 0], graph.edge_faces[:, 1]
     silhouette = (f1 >= 0) & (front[f0] != front[np.maximum(f1, 0)])
-    drawn = graph.crease | silhouette
-    out = []
-    for a, b in graph.edges[drawn]:
-        length_px = np.linalg.norm(ideal[a] - ideal[b])
-        n = int(np.clip(length_px / SAMPLE_PX, 2, 400))
-        s = np.linspace(0.0, 1.0, n)[:, None]
-        pts = v_cam[a] * (1 - s) + v_cam[b] * s
-        uv_ideal = (pts[:, :2] / pts[:, 2:3]) * [camera.fx, camera.fy] + [camera.cx, camera.cy]
-        col = np.clip(np.round(uv_ideal[:, 0]).astype(int), 0, camera.width - 1)
-        row = np.clip(np.round(uv_ideal[:, 1]).astype(int), 0, camera.height - 1)
-        inside = (uv_ideal[:, 0] >= 0) & (uv_ideal[:, 0] < camera.width) & \
-                 (uv_ideal[:, 1] >= 0) & (uv_ideal[:, 1] < camera.height)
-        # Test a few neighbouring pixels: an edge lies on the border of its own faces.
-        nearest = np.min(np.stack([depth[np.clip(row + dr, 0, camera.height - 1),
-                                         np.clip(col + dc, 0, camera.width - 1)]
-                                   for dr in (-1, 0, 1) for dc in (-1, 0, 1)]), axis=0)
-        visible = inside & (pts[:, 2] <= nearest * (1 + DEPTH_TOLERANCE) + 1e-4)
-        visible |= ~inside
-        out.append((camera.project(pts), visible))
-    return out
+    edges = graph.edges[graph.crease | silhouette]
+    if len(edges) == 0:
+        return []
+    a, b = edges[:, 0], edges[:, 1]
+    counts = np.clip(np.linalg.norm(ideal[a] - ideal[b], axis=1) / SAMPLE_PX, 2, 400).astype(int)
+    owner = np.repeat(np.arange(len(edges)), counts)
+    starts = np.cumsum(counts) - counts
+    s = ((np.arange(owner.size) - starts[owner]) / (counts[owner] - 1))[:, None]
+    pts = v_cam[a[owner]] * (1 - s) + v_cam[b[owner]] * s
+    uv_ideal = (pts[:, :2] / pts[:, 2:3]) * focal + centre
+    inside = (uv_ideal[:, 0] >= 0) & (uv_ideal[:, 0] < camera.width) & \
+             (uv_ideal[:, 1] >= 0) & (uv_ideal[:, 1] < camera.height)
+    col = np.clip(np.round(uv_ideal[:, 0]).astype(int), 0, camera.width - 1)
+    row = np.clip(np.round(uv_ideal[:, 1]).astype(int), 0, camera.height - 1)
+    visible = ~inside | (pts[:, 2] <= nearest[row, col] * (1 + DEPTH_TOLERANCE) + 1e-4)
+    pixels = camera.project(pts)
+    bounds = np.append(starts, owner.size)
+    return [(pixels[bounds[k]:bounds[k + 1]], visible[bounds[k]:bounds[k + 1]]) for k in range(len(edges))]
 
 
 def draw_wireframe(image, graph: EdgeGraph, camera: CameraModel, T_camera_model, colour,
                    hidden_colour=None, thickness=2, depth=None) -> None:
     """Visible edges solid, hidden edges dashed (in ``hidden_colour``, default the same)."""
     hidden_colour = colour if hidden_colour is None else hidden_colour
+    solid, dashed = [], []
     for points, visible in visible_edges(graph, camera, T_camera_model, depth):
         # Split each edge into runs of equal visibility.
         change = np.flatnonzero(np.diff(visible.astype(np.int8))) + 1
         for run in np.split(np.arange(len(points)), change):
-            if len(run) < 2 and run[-1] + 1 < len(points):
-                run = np.append(run, run[-1] + 1)
-            if len(run) < 2:
-                continue
-            if visible[run[0]]:
-                draw_polyline(image, points[run], colour, thickness, closed=False)
-            else:
-                draw_polyline(image, points[run], hidden_colour, max(thickness - 1, 1), closed=False, dashed=True)
+            if run[-1] + 1 < len(points):
+                run = np.append(run, run[-1] + 1)     # close the gap to the next run
+            if len(run) >= 2:
+                (solid if visible[run[0]] else dashed).append(points[run])
+    # One polylines call for all solid runs; dashes as every other sample-to-sample step.
+    if solid:
+        cv2.polylines(image, [fixed_point(p) for p in solid], False, colour, thickness, cv2.LINE_AA, SHIFT)
+    steps = [p[k:k + 2] for p in dashed for k in range(0, len(p) - 1, 4)]
+    steps += [p[k + 1:k + 3] for p in dashed for k in range(0, len(p) - 2, 4)]
+    if steps:
+        cv2.polylines(image, [fixed_point(p) for p in steps], False, hidden_colour, max(thickness - 1, 1),
+                      cv2.LINE_AA, SHIFT)
