@@ -1,0 +1,1 @@
+"""Markerless tracking of CAD models and planar templates: training, detection, 6-DoF refinement, tracking."""

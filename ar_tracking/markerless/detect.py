@@ -1,0 +1,431 @@
+"""Detection over a HALCON-style pose range: trained edge templates matched by gradient orientation.
+
+Training renders the model's visible edges for views on a sphere around a reference pose
+(longitude x latitude), at the centre of the image and the geometric-mean distance of the
+range, through the calibrated camera. Camera roll and distance are not rendered: a roll
+is a rotation of the template about the principal point, a distance change a scaling,
+both applied when the search runs. The trained views are cached on disk.
+
+Matching is LINE-2D-like: image gradient orientations are quantised into 8 bins over
+180 degrees (polarity-free), spread over a neighbourhood, and turned into 8 response
+maps of |cos| between a template point's orientation and the best orientation near each
+pixel. A template's score at a position is the mean response over its points: the
+fraction of model edge points that find an agreeing edge, insensitive to any monotonic
+grey-level change. Each distance step runs on the pyramid level that keeps its templates
+~7 px in radius, all templates of a level in one sparse matrix product. The best coarse
+matches are scored again one level finer (tighter spread, a third of a step either way in
+roll and distance, nearby positions); the best of those become 6-DoF poses, are refined by
+``refine.refine_pose`` and must stay inside the pose range.
+"""
+import hashlib
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ar_tracking.camera.model import CameraModel
+from ar_tracking.errors import ArTrackingError
+from ar_tracking.geometry.transforms import make_transform, matrix_from_rpy, rotation_angle_deg, rotvec_to_matrix
+from ar_tracking.markerless.edges import sample_visible
+from ar_tracking.markerless.model import ObjectModel
+from ar_tracking.markerless.refine import EdgeImage, RefineResult, refine_pose
+
+CACHE_VERSION = 3
+N_BINS = 8
+# Template radius (pixels) wanted at the pyramid level the coarse search runs on.
+SEARCH_RADIUS_PX = 7.0
+# Spread of the orientation maps (pixels at the search level); the search grid steps by this.
+SPREAD_PX = 2
+# Gradient magnitude (grey levels per pixel) an image point needs to vote.
+VOTE_GRADIENT = 15.0
+MAX_POINTS = 32
+# Coarse matches scored again one level finer, and how far (finer-level px) around each.
+VERIFY_COUNT = 300
+# Coarse positions kept per template: near the object many tie.
+POSITIONS_PER_TEMPLATE = 4
+# Fraction of a template-sized window that must hold voting edges for the window to be searched.
+MIN_EDGE_DENSITY = 0.1
+VERIFY_SHIFT_PX = 3
+
+
+class DetectionError(ArTrackingError):
+    """A pose range or model that cannot be searched, naming the file and the reason."""
+
+
+@dataclass
+class PoseRange:
+    """Views around a reference pose, as HALCON's create_shape_model_3d takes them.
+
+    The reference orientation ``reference_rpy_deg`` is T_camera_model's rotation at
+    longitude = latitude = roll = 0 (REP 103 roll/pitch/yaw about the camera axes).
+    Longitude turns the object about the camera's y axis, latitude about its x axis,
+    roll about the optical axis; distance is the reference point's depth.
+    """
+    longitude_deg: tuple = (-30.0, 30.0)
+    latitude_deg: tuple = (-30.0, 30.0)
+    roll_deg: tuple = (-180.0, 180.0)
+    distance_m: tuple = (0.8, 2.5)
+    reference_rpy_deg: tuple = (0.0, 0.0, 0.0)
+    view_step_deg: float = 20.0
+
+    def view_rotations(self) -> list:
+        R_ref = matrix_from_rpy(*np.radians(self.reference_rpy_deg))
+        out = []
+        for lon in _steps(self.longitude_deg, self.view_step_deg):
+            for lat in _steps(self.latitude_deg, self.view_step_deg):
+                out.append(((lon, lat), rotvec_to_matrix([np.radians(lat), 0, 0])
+                            @ rotvec_to_matrix([0, np.radians(lon), 0]) @ R_ref))
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict) -> 'PoseRange':
+        fields = {k: tuple(v) if isinstance(v, (list, tuple)) else v for k, v in data.items()}
+        return cls(**fields)
+
+
+def _steps(bounds, step_deg):
+    lo, hi = float(bounds[0]), float(bounds[1])
+    n = max(1, int(np.ceil((hi - lo) / step_deg - 1e-9)) + 1) if hi > lo else 1
+    return np.linspace(lo, hi, n) if n > 1 else np.array([0.5 * (lo + hi)])
+
+
+@dataclass
+class View:
+    angles_deg: tuple
+    R_camera_model: np.ndarray
+    offsets_px: np.ndarray      # (N, 2) edge points relative to the reference point's pixel, at distance_m
+    orientation: np.ndarray     # (N,) normal angle in [0, pi)
+
+
+@dataclass
+class ShapeModel:
+    """The trained views of one model for one camera and pose range."""
+    views: list
+    distance_m: float
+    pose_range: PoseRange
+
+
+def _cache_key(model: ObjectModel, camera: CameraModel, pose_range: PoseRange) -> str:
+    h = hashlib.sha1()
+    for array in (model.vertices, model.faces, model.edge_points, model.reference_point, camera.K, camera.D):
+        h.update(np.ascontiguousarray(array, dtype=float).tobytes())
+    h.update(json.dumps([CACHE_VERSION, camera.width, camera.height, asdict(pose_range)], default=list).encode())
+    return h.hexdigest()[:20]
+
+
+def train(model: ObjectModel, camera: CameraModel, pose_range: PoseRange, cache_dir=None,
+          progress: bool = True) -> ShapeModel:
+    """Render the views of the pose range (cached in ``cache_dir`` when given) with a progress bar."""
+    from tqdm import tqdm
+
+    d_lo, d_hi = pose_range.distance_m
+    if not 0 < d_lo <= d_hi:
+        raise DetectionError(f'{model.path}: distance range {pose_range.distance_m} must be positive and ordered')
+    distance = float(np.sqrt(d_lo * d_hi))
+    cache_file = None
+    if cache_dir is not None:
+        cache_file = Path(cache_dir) / f'{Path(model.path).stem}-{_cache_key(model, camera, pose_range)}.npz'
+        if cache_file.is_file():
+            return _load_cache(cache_file, pose_range)
+    centred = np.array([0.0, 0.0, distance])
+    views = []
+    for angles, R in tqdm(pose_range.view_rotations(), desc=f'training {model.name}', unit='view',
+                          disable=not progress, leave=False):
+        T = make_transform(R, centred - R @ model.reference_point)
+        samples = sample_visible(model, camera, T, step_px=3.0, max_samples=400)
+        if len(samples) < 12:
+            continue
+        ref_px = camera.project((T[:3, :3] @ model.reference_point + T[:3, 3])[None])[0]
+        orientation = np.mod(np.arctan2(samples.normals[:, 1], samples.normals[:, 0]), np.pi)
+        views.append(View(tuple(angles), R, samples.pixels - ref_px, orientation))
+    if not views:
+        raise DetectionError(f'{model.path}: no view of the pose range shows the model '
+                             f'(longitude {pose_range.longitude_deg}, latitude {pose_range.latitude_deg} deg, '
+                             f'distance {pose_range.distance_m} m)')
+    extent = max(float(np.ptp(v.offsets_px, axis=0).max()) for v in views) * distance / d_lo
+    if extent > max(camera.width, camera.height):
+        raise DetectionError(f'{model.path}: at {d_lo:g} m the model spans {extent:.0f} px, larger than the '
+                             f'{camera.width}x{camera.height} image: raise the minimum distance')
+    shape = ShapeModel(views, distance, pose_range)
+    if cache_file is not None:
+        _save_cache(cache_file, shape)
+    return shape
+
+
+def _save_cache(path: Path, shape: ShapeModel) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix('.tmp.npz')
+    arrays = {'distance_m': np.array(shape.distance_m), 'count': np.array(len(shape.views))}
+    for k, v in enumerate(shape.views):
+        arrays[f'a{k}'] = np.array(v.angles_deg)
+        arrays[f'R{k}'] = v.R_camera_model
+        arrays[f'p{k}'] = v.offsets_px
+        arrays[f'o{k}'] = v.orientation
+    np.savez(tmp, **arrays)
+    tmp.replace(path)
+
+
+def _load_cache(path: Path, pose_range: PoseRange) -> ShapeModel:
+    with np.load(path) as data:
+        views = [View(tuple(data[f'a{k}']), data[f'R{k}'], data[f'p{k}'], data[f'o{k}'])
+                 for k in range(int(data['count']))]
+        return ShapeModel(views, float(data['distance_m']), pose_range)
+
+
+def _orientation_responses(level: EdgeImage, spread_px: int = SPREAD_PX) -> np.ndarray:
+    """(N_BINS, H, W) float32: best |cos| between each bin and the spread image orientations."""
+    mag = np.sqrt(level.gx ** 2 + level.gy ** 2)
+    angle = np.mod(np.arctan2(level.gy, level.gx), np.pi)
+    bins = np.minimum((angle / np.pi * N_BINS).astype(np.int32), N_BINS - 1)
+    kernel = np.ones((2 * spread_px + 1, 2 * spread_px + 1), np.uint8)
+    mask = np.zeros(mag.shape, np.uint8)
+    strong = mag >= VOTE_GRADIENT
+    for b in range(N_BINS):
+        mask |= cv2.dilate(((bins == b) & strong).astype(np.uint8), kernel) << b
+    centres = (np.arange(N_BINS) + 0.5) * np.pi / N_BINS
+    lut = np.zeros((N_BINS, 256), np.float32)
+    for m in range(1, 256):
+        present = [b for b in range(N_BINS) if m >> b & 1]
+        lut[:, m] = np.abs(np.cos(centres[:, None] - centres[present][None, :])).max(axis=1)
+    return lut[:, mask]
+
+
+@dataclass
+class Candidate:
+    coarse_score: float
+    T_camera_model: np.ndarray
+
+
+class Detector:
+    """Searches one trained model in whole images."""
+
+    def __init__(self, model: ObjectModel, camera: CameraModel, shape: ShapeModel, min_score: float = 0.5,
+                 coarse_min_score: float = 0.6, max_candidates: int = 15):
+        self.model, self.camera, self.shape = model, camera, shape
+        self.min_score = min_score
+        self.coarse_min_score = coarse_min_score
+        self.max_candidates = max_candidates
+        self._templates = self._build_templates()
+        self._sparse = {level: self._sparse_level(templates) for level, templates in self._templates.items()}
+        # The finer check's points per view: 2 * MAX_POINTS of the trained edge points.
+        keep = [np.linspace(0, len(v.offsets_px) - 1, 2 * MAX_POINTS).astype(int) for v in shape.views]
+        self._fine_offsets = np.stack([v.offsets_px[k] for v, k in zip(shape.views, keep)])
+        self._fine_orientation = np.stack([v.orientation[k] for v, k in zip(shape.views, keep)])
+
+    @staticmethod
+    def _sparse_level(templates):
+        """All templates of a level as one sparse (templates x distinct (bin, dy, dx)) averaging matrix.
+
+        Scoring every template at every position is then one sparse product with the
+        matrix of response maps shifted by each distinct offset.
+        """
+        from scipy.sparse import csr_matrix
+
+        triplets = np.concatenate([np.column_stack([bins, q[:, 1], q[:, 0]]) for q, bins, *_ in templates])
+        pad = int(np.abs(triplets[:, 1:]).max()) + 1
+        keys, inverse = np.unique(triplets, axis=0, return_inverse=True)
+        counts = np.array([len(bins) for _, bins, *_ in templates])
+        row = np.repeat(np.arange(len(templates)), counts)
+        weights = np.repeat(1.0 / counts, counts).astype(np.float32)
+        matrix = csr_matrix((weights, (row, inverse.reshape(-1))), shape=(len(templates), len(keys)))
+        # Duplicate (bin, offset) pairs in one template (rounding) add up, as they should.
+        keys = keys + [0, pad, pad]
+        params = np.array([t[2:] for t in templates], float)
+        return keys, matrix, params, pad
+
+    def _build_templates(self):
+        """Per pyramid level: (point offsets (T, N, 2) int at that level, bins (T, N), pose parameters)."""
+        d_lo, d_hi = self.shape.pose_range.distance_m
+        r_lo, r_hi = np.radians(self.shape.pose_range.roll_deg)
+        radius0 = max(float(np.linalg.norm(v.offsets_px, axis=1).max()) for v in self.shape.views)
+        by_level = {}
+        d = d_lo
+        while True:
+            radius = radius0 * self.shape.distance_m / d
+            level = int(np.clip(np.floor(np.log2(max(radius / SEARCH_RADIUS_PX, 1.0))), 0, 3))
+            radius_level = radius / 2 ** level
+            # Distance step: the outermost template point moves by 1.5 spreads.
+            ratio = 1 + 1.5 * SPREAD_PX / radius_level
+            n_roll = max(1, int(np.ceil((r_hi - r_lo) / (1.5 * SPREAD_PX / radius_level))))
+            full_turn = r_hi - r_lo >= 2 * np.pi - 1e-9
+            rolls = r_lo + (r_hi - r_lo) * (np.arange(n_roll) / n_roll if full_turn
+                                            else np.linspace(0, 1, n_roll) if n_roll > 1 else np.array([0.5]))
+            for view_index, view in enumerate(self.shape.views):
+                keep = np.linspace(0, len(view.offsets_px) - 1, min(MAX_POINTS, len(view.offsets_px))).astype(int)
+                p = view.offsets_px[keep] * (self.shape.distance_m / d) / 2 ** level
+                o = view.orientation[keep]
+                for roll in rolls:
+                    c, s = np.cos(roll), np.sin(roll)
+                    q = p @ np.array([[c, s], [-s, c]])
+                    bins = (np.mod(o + roll, np.pi) / np.pi * N_BINS).astype(np.int32) % N_BINS
+                    by_level.setdefault(level, []).append((np.rint(q).astype(np.int32), bins, view_index, roll, d,
+                                                           (r_hi - r_lo) / n_roll, ratio))
+            if d >= d_hi:
+                break
+            d = min(d * ratio, d_hi)
+        return by_level
+
+    @property
+    def n_templates(self) -> int:
+        return sum(len(v) for v in self._templates.values())
+
+    def candidates(self, pyramid: list) -> list:
+        """Coarse matches as 6-DoF poses, best first."""
+        found = []   # per level: (coarse score, x, y, template index) arrays
+        for level, (keys, rows, params, pad) in self._sparse.items():
+            response = _orientation_responses(pyramid[level])
+            _, H, W = response.shape
+            padded = np.zeros((N_BINS, H + 2 * pad, W + 2 * pad), np.float32)
+            padded[:, pad:pad + H, pad:pad + W] = response
+            Wp = W + 2 * pad
+            ys, xs = np.mgrid[0:H:SPREAD_PX, 0:W:SPREAD_PX]
+            # Only where edges are dense enough for a template to land: most of the image is background.
+            radius = int(SEARCH_RADIUS_PX)
+            density = cv2.blur((response.max(axis=0) > 0.9).astype(np.float32), (2 * radius + 1, 2 * radius + 1))
+            busy = density[ys, xs] >= MIN_EDGE_DENSITY
+            ys, xs = ys[busy], xs[busy]
+            if xs.size == 0:
+                continue
+            base = (ys * Wp + xs).reshape(-1)
+            flat_keys = keys[:, 0] * (H + 2 * pad) * Wp + keys[:, 1] * Wp + keys[:, 2]
+            shifted = padded.reshape(-1)[flat_keys[:, None] + base[None, :]]
+            scores = rows @ shifted
+            # Near the object the coarse scores saturate: keep a few positions per template, not just one.
+            k = min(POSITIONS_PER_TEMPLATE, scores.shape[1])
+            best = np.argpartition(-scores, k - 1, axis=1)[:, :k]
+            top = np.take_along_axis(scores, best, axis=1)
+            t, j = np.nonzero(top >= self.coarse_min_score)
+            position = best[t, j]
+            fine = self._rank_finer(pyramid[max(level - 1, 0)], 2 ** min(level, 1), params[t],
+                                    xs.reshape(-1)[position], ys.reshape(-1)[position], max(level - 1, 0))
+            found += [(f, level, int(x), int(y), int(params[i, 0])) + tuple(params[i, 1:]) for f, x, y, i in
+                      zip(fine, xs.reshape(-1)[position], ys.reshape(-1)[position], t)]
+        found.sort(key=lambda f: -f[0])
+        verified = self._verify(pyramid, found[:VERIFY_COUNT])
+        verified.sort(key=lambda f: -f[0])
+        out = []
+        for score, u, view_index, roll, d in verified:
+            T = self._pose(u, view_index, roll, d)
+            if any(np.linalg.norm(T[:3, 3] - c.T_camera_model[:3, 3]) < 0.02 * d
+                   and rotation_angle_deg(T[:3, :3].T @ c.T_camera_model[:3, :3]) < 10 for c in out):
+                continue
+            out.append(Candidate(score, T))
+            if len(out) >= self.max_candidates:
+                break
+        return out
+
+    def _rank_finer(self, edge: EdgeImage, step: int, params: np.ndarray, x: np.ndarray, y: np.ndarray,
+                    fine: int) -> np.ndarray:
+        """Scores of coarse matches one level finer (spread 1, best of +-1 px), all at once.
+
+        ``params`` (E, 5): view, roll, distance, roll step, distance ratio of each match's
+        template; (x, y) its coarse-level position, ``step`` finer pixels per coarse pixel.
+        """
+        if len(params) == 0:
+            return np.zeros(0)
+        response = _orientation_responses(edge, spread_px=1)
+        _, H, W = response.shape
+        views = params[:, 0].astype(int)
+        points, orient = self._fine_offsets[views], self._fine_orientation[views]     # (E, N, 2), (E, N)
+        roll = params[:, 1:2]
+        scale = (self.shape.distance_m / params[:, 2] / 2 ** fine)[:, None]
+        cx = (x + 0.5) * step - 0.5
+        cy = (y + 0.5) * step - 0.5
+        c, sn = np.cos(roll), np.sin(roll)
+        qx = np.rint((points[..., 0] * c - points[..., 1] * sn) * scale + cx[:, None]).astype(np.int64)
+        qy = np.rint((points[..., 0] * sn + points[..., 1] * c) * scale + cy[:, None]).astype(np.int64)
+        bins = (np.mod(orient + roll, np.pi) / np.pi * N_BINS).astype(np.int64) % N_BINS
+        best = np.zeros(len(params))
+        for dy in (-1, 0, 1):
+            for dx in (-1, 0, 1):
+                best = np.maximum(best, response[bins, np.clip(qy + dy, 0, H - 1), np.clip(qx + dx, 0, W - 1)]
+                                  .mean(axis=1))
+        return best
+
+    def _verify(self, pyramid, found: list) -> list:
+        """Score coarse matches again one level finer, with a tighter spread, nearby positions and rolls.
+
+        The coarse level only says where something of the right size and orientations is;
+        at twice the template size the shape itself must agree. Returns (score, full-resolution
+        pixel, view, roll, distance) per match.
+        """
+        responses = {}
+        out = []
+        offsets = np.arange(-VERIFY_SHIFT_PX, VERIFY_SHIFT_PX + 1)
+        dy, dx = (g.reshape(-1) for g in np.meshgrid(offsets, offsets, indexing='ij'))
+        thirds = np.array([-1.0, 0.0, 1.0]) / 3
+        for _, level, x, y, view_index, roll, d, roll_step, ratio in found:
+            fine = max(level - 1, 0)
+            if fine not in responses:
+                responses[fine] = _orientation_responses(pyramid[fine], spread_px=1)
+            response = responses[fine]
+            _, H, W = response.shape
+            view = self.shape.views[view_index]
+            keep = np.linspace(0, len(view.offsets_px) - 1, min(2 * MAX_POINTS, len(view.offsets_px))).astype(int)
+            # Level pixel (x, y) to the finer level's pixel coordinates.
+            cx, cy = (x + 0.5) * 2 ** (level - fine) - 0.5, (y + 0.5) * 2 ** (level - fine) - 0.5
+            # A third of a step either way in roll and in distance, all at once: (C, N, 2) template points.
+            rolls, dists = (g.reshape(-1) for g in np.meshgrid(roll + roll_step * thirds, d * ratio ** thirds))
+            c, sn = np.cos(rolls)[:, None], np.sin(rolls)[:, None]
+            p = view.offsets_px[keep][None] * (self.shape.distance_m / dists / 2 ** fine)[:, None, None]
+            qx = np.rint(p[..., 0] * c - p[..., 1] * sn + cx).astype(np.int64)
+            qy = np.rint(p[..., 0] * sn + p[..., 1] * c + cy).astype(np.int64)
+            bins = (np.mod(view.orientation[keep][None] + rolls[:, None], np.pi) / np.pi * N_BINS).astype(np.int64)
+            xs = np.clip(qx[:, None, :] + dx[None, :, None], 0, W - 1)
+            ys = np.clip(qy[:, None, :] + dy[None, :, None], 0, H - 1)
+            score = response[bins[:, None, :] % N_BINS, ys, xs].mean(axis=2)
+            combo, shift = np.unravel_index(int(np.argmax(score)), score.shape)
+            u = (np.array([cx + dx[shift], cy + dy[shift]], float) + 0.5) * 2 ** fine - 0.5
+            out.append((float(score[combo, shift]), u, view_index, float(rolls[combo]), float(dists[combo])))
+        return out
+
+    def _in_range(self, T_camera_model: np.ndarray) -> bool:
+        """Whether a refined pose lies in the searched range (margin: one view step, 10 % of distance).
+
+        A pose outside it is a false match, e.g. one face of a box taken for the whole box
+        seen head-on: every model edge of that view matches, so its score alone cannot tell.
+        """
+        pr = self.shape.pose_range
+        ref = T_camera_model[:3, :3] @ self.model.reference_point + T_camera_model[:3, 3]
+        if not 0.9 * pr.distance_m[0] <= ref[2] <= 1.1 * pr.distance_m[1]:
+            return False
+        # The direction to the camera in the reference orientation's axes gives longitude and latitude.
+        R_ref = matrix_from_rpy(*np.radians(pr.reference_rpy_deg))
+        c = R_ref @ T_camera_model[:3, :3].T @ (-ref / np.linalg.norm(ref))
+        lat = np.degrees(-np.arcsin(np.clip(c[1], -1, 1)))
+        lon = np.degrees(np.arctan2(c[0], -c[2]))
+        margin = pr.view_step_deg
+        return bool(pr.longitude_deg[0] - margin <= lon <= pr.longitude_deg[1] + margin
+                    and pr.latitude_deg[0] - margin <= lat <= pr.latitude_deg[1] + margin)
+
+    def _pose(self, pixel, view_index, roll, distance) -> np.ndarray:
+        ideal = self.camera.undistort_pixels(pixel[None])[0]
+        ray = np.array([(ideal[0] - self.camera.cx) / self.camera.fx, (ideal[1] - self.camera.cy) / self.camera.fy, 1])
+        axis = np.cross([0.0, 0.0, 1.0], ray)
+        angle = np.arctan2(np.linalg.norm(axis), ray[2])
+        R_ray = rotvec_to_matrix(axis / max(np.linalg.norm(axis), 1e-12) * angle)
+        R = R_ray @ rotvec_to_matrix([0, 0, roll]) @ self.shape.views[view_index].R_camera_model
+        return make_transform(R, ray * distance - R @ self.model.reference_point)
+
+    def detect(self, pyramid: list) -> RefineResult | None:
+        """The best refined candidate whose full-resolution score reaches min_score, or None."""
+        # Coarse scores saturate near the object; a quick refinement of each candidate ranks them. The rank is
+        # the number of matched edge samples, not their fraction: a box face taken for a whole box seen head-on
+        # matches all of its few edges, the true pose more of them.
+        quick = []
+        for candidate in self.candidates(pyramid):
+            result = refine_pose(self.model, self.camera, pyramid, candidate.T_camera_model,
+                                 schedule=((2, 6, 4), (2, 4), (2, 3), (1, 4), (1, 3)), iterations=6, max_samples=200)
+            if result is not None and self._in_range(result.T_camera_model):
+                quick.append(result)
+        quick.sort(key=lambda r: -r.score * r.n_samples)
+        best = None
+        for start in quick[:3]:
+            result = refine_pose(self.model, self.camera, pyramid, start.T_camera_model,
+                                 schedule=((1, 4), (0, 4), (0, 2)))
+            if result is not None and self._in_range(result.T_camera_model) and (
+                    best is None or result.score * result.n_samples > best.score * best.n_samples):
+                best = result
+        return best if best is not None and best.score >= self.min_score else None

@@ -1,0 +1,261 @@
+"""6-DoF refinement: model-contour to image-edge distances, minimised by robust Gauss-Newton.
+
+Each visible model-edge sample searches along its image normal for the strongest image
+gradient whose direction agrees with the normal (polarity-free, so it survives any
+monotonic or non-linear change of illumination), to sub-pixel precision. The pose then
+minimises the point-to-edge-line distances with Tukey weights re-estimated every
+iteration, so edges hidden by an occluder (their match lands on the occluder's texture)
+stop pulling. Coarse-to-fine over an image pyramid widens the capture range.
+"""
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ar_tracking.camera.model import CameraModel
+from ar_tracking.geometry.transforms import rotvec_to_matrix, make_transform, skew
+from ar_tracking.markerless.edges import EdgeSamples, sample_visible, self_occlusion_map
+from ar_tracking.markerless.model import ObjectModel
+
+# |cos| between the image gradient and the expected edge normal for a match (30 degrees).
+ORIENTATION_COS = np.cos(np.radians(30.0))
+# Minimum gradient (grey levels per pixel, after the 1-sigma blur) to count as an edge.
+MIN_GRADIENT = 4.0
+# A sample counts as matched for the score when its final edge distance is within this (pixels).
+SCORE_DISTANCE_PX = 1.5
+TUKEY_C = 4.685
+# Step (metres and radians) below which the pose has converged.
+CONVERGED = 1e-5
+# Translation and rotation about the optical axis: the similarity-like part of a pose.
+IN_PLANE = np.array([0, 1, 2, 5])
+
+
+@dataclass
+class EdgeImage:
+    """Gradient of one pyramid level; ``scale`` = level pixels per full-resolution pixel."""
+    gx: np.ndarray
+    gy: np.ndarray
+    scale: float
+
+
+class EdgePyramid:
+    """Gradients of a grey image per pyramid level (0 = full resolution), each computed on first use.
+
+    Tracking only touches the two finest levels, detection the coarse ones; nobody pays for
+    a level it does not read. Indexing past the last level returns the last.
+    """
+
+    def __init__(self, gray: np.ndarray, levels: int = 4):
+        if gray.ndim == 3:
+            gray = cv2.cvtColor(gray, cv2.COLOR_BGR2GRAY)
+        self._images = [gray.astype(np.float32)]
+        self._edges = {}
+        self.levels = levels
+
+    def __len__(self):
+        return self.levels
+
+    def __getitem__(self, level: int) -> EdgeImage:
+        level = min(int(level), self.levels - 1)
+        if level not in self._edges:
+            while len(self._images) <= level:
+                self._images.append(cv2.pyrDown(self._images[-1]))
+            smooth = cv2.GaussianBlur(self._images[level], (0, 0), 1.0)
+            gx = cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
+            gy = cv2.Sobel(smooth, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
+            self._edges[level] = EdgeImage(gx, gy, 0.5 ** level)
+        return self._edges[level]
+
+
+def edge_pyramid(gray: np.ndarray, levels: int = 4) -> EdgePyramid:
+    """The (lazy) gradient pyramid of a grey or BGR image."""
+    return EdgePyramid(gray, levels)
+
+
+def to_level(pixels: np.ndarray, scale: float) -> np.ndarray:
+    """Full-resolution pixel centres to a pyrDown level's (centre of pixel (0, 0) stays at (0, 0))."""
+    return (pixels + 0.5) * scale - 0.5
+
+
+def search_edges(level: EdgeImage, samples: EdgeSamples, range_px: int, hypotheses: int = 3):
+    """For each sample, the signed offsets (full-resolution px) along its normal to the strongest agreeing edges.
+
+    Returns (offsets (S, M), found (S, M) bool), the M strongest local maxima of the
+    gradient along the normal, sub-pixel (parabola), strongest first.
+    """
+    k = np.arange(-range_px, range_px + 1, dtype=np.float32)
+    base = to_level(samples.pixels, level.scale).astype(np.float32)
+    n = samples.normals.astype(np.float32)
+    map_x = base[:, 0:1] + k[None, :] * n[:, 0:1]
+    map_y = base[:, 1:2] + k[None, :] * n[:, 1:2]
+    gx = cv2.remap(level.gx, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    gy = cv2.remap(level.gy, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    along = np.abs(gx * n[:, 0:1] + gy * n[:, 1:2])
+    mag = np.sqrt(gx * gx + gy * gy)
+    valid = (along >= ORIENTATION_COS * mag) & (along >= MIN_GRADIENT)
+    peak = np.zeros_like(valid)
+    peak[:, 1:-1] = valid[:, 1:-1] & (along[:, 1:-1] >= along[:, :-2]) & (along[:, 1:-1] > along[:, 2:])
+    strength = np.where(peak, along, -1.0)
+    m = min(hypotheses, strength.shape[1])
+    best = np.argsort(-strength, axis=1)[:, :m]
+    rows = np.arange(len(samples))[:, None]
+    found = strength[rows, best] > 0
+    i = np.clip(best, 1, 2 * range_px - 1)
+    left, centre, right = along[rows, i - 1], along[rows, i], along[rows, i + 1]
+    denom = left - 2 * centre + right
+    safe = np.where(denom < -1e-9, denom, -1.0)
+    sub = np.where(denom < -1e-9, 0.5 * (left - right) / safe, 0.0)
+    offset = (k[best] + np.clip(sub, -0.5, 0.5)) / level.scale
+    return offset.astype(float), found
+
+
+@dataclass
+class RefineResult:
+    T_camera_model: np.ndarray
+    score: float            # fraction of visible model edge samples matched at full resolution
+    n_samples: int
+    covariance: np.ndarray  # 6x6 of (translation, rotation) of the model frame, camera axes
+    residual_px: float      # robust RMS of the inlier edge distances
+
+
+def _pinhole_jacobian(camera: CameraModel, P: np.ndarray) -> np.ndarray:
+    """(S, 2, 6): d(ideal pixel)/d(left se(3) perturbation [t, w]) at camera-frame points P."""
+    x, y, z = P[:, 0], P[:, 1], P[:, 2]
+    iz = 1.0 / z
+    du_dP = np.zeros((len(P), 2, 3))
+    du_dP[:, 0, 0] = camera.fx * iz
+    du_dP[:, 0, 2] = -camera.fx * x * iz * iz
+    du_dP[:, 1, 1] = camera.fy * iz
+    du_dP[:, 1, 2] = -camera.fy * y * iz * iz
+    dP = np.zeros((len(P), 3, 6))
+    dP[:, :, :3] = np.eye(3)
+    dP[:, 0, 4], dP[:, 0, 5] = P[:, 2], -P[:, 1]
+    dP[:, 1, 3], dP[:, 1, 5] = -P[:, 2], P[:, 0]
+    dP[:, 2, 3], dP[:, 2, 4] = P[:, 1], -P[:, 0]
+    return du_dP @ dP
+
+
+def _ideal(camera: CameraModel, pixels: np.ndarray) -> np.ndarray:
+    return pixels if not np.any(camera.D) else camera.undistort_pixels(pixels)
+
+
+def _tukey(residual: np.ndarray, floor: float) -> tuple[np.ndarray, float]:
+    sigma = max(1.4826 * float(np.median(np.abs(residual))), floor)
+    u = residual / (TUKEY_C * sigma)
+    return np.where(np.abs(u) < 1, (1 - u * u) ** 2, 0.0), sigma
+
+
+def _residuals(camera, T, points_model, targets_ideal, normals_ideal, valid):
+    """Signed distance of each projected sample to its nearest edge hypothesis, and the camera-frame points."""
+    P = points_model @ T[:3, :3].T + T[:3, 3]
+    uv = P[:, :2] / P[:, 2:3] * [camera.fx, camera.fy] + [camera.cx, camera.cy]
+    r_all = np.where(valid, np.einsum('ij,imj->im', normals_ideal, uv[:, None, :] - targets_ideal), np.inf)
+    return r_all[np.arange(len(P)), np.argmin(np.abs(r_all), axis=1)], P
+
+
+def _tukey_cost(r: np.ndarray, sigma: float) -> float:
+    u2 = np.minimum((r / (TUKEY_C * sigma)) ** 2, 1.0)
+    return float(np.sum(1 - (1 - u2) ** 3))
+
+
+def _gauss_newton(camera, T, points_model, targets_ideal, normals_ideal, valid, floor_px, iterations,
+                  free=slice(None)):
+    """Robust Levenberg-Marquardt over fixed edge hypotheses, on the pose parameters ``free`` selects.
+
+    Each iteration every sample takes its hypothesis nearest the model; a step is kept
+    only if the Tukey cost falls, so a coarse level full of wrong hypotheses cannot throw
+    the pose away. ``targets_ideal`` (S, M, 2), ``normals_ideal`` (S, 2), ``valid`` (S, M).
+    """
+    lam = 1e-3
+    r, P = _residuals(camera, T, points_model, targets_ideal, normals_ideal, valid)
+    for _ in range(iterations):
+        weights, sigma = _tukey(r, floor_px)
+        if np.count_nonzero(weights) < 6:
+            break
+        cost = _tukey_cost(r, sigma)
+        J = np.einsum('ij,ijk->ik', normals_ideal, _pinhole_jacobian(camera, P))[:, free]
+        Jw = J * weights[:, None]
+        H = Jw.T @ J
+        g = Jw.T @ r
+        for _ in range(5):
+            delta = np.zeros(6)
+            delta[free] = -np.linalg.solve(H + lam * np.diag(np.diag(H)) + np.eye(len(g)) * 1e-12, g)
+            candidate = make_transform(rotvec_to_matrix(delta[3:]), delta[:3]) @ T
+            r_new, P_new = _residuals(camera, candidate, points_model, targets_ideal, normals_ideal, valid)
+            if _tukey_cost(r_new, sigma) <= cost:
+                T, r, P, lam = candidate, r_new, P_new, max(lam / 3, 1e-6)
+                break
+            lam *= 8
+        else:
+            break
+        if np.abs(delta).max() < CONVERGED:
+            break
+    return T
+
+
+def refine_pose(model: ObjectModel, camera: CameraModel, pyramid: EdgePyramid, T_camera_model: np.ndarray,
+                schedule=((1, 8), (0, 6), (0, 3)), step_px: float = 3.0, max_samples: int = 500,
+                iterations: int = 6) -> RefineResult | None:
+    """Refine a pose from a starting guess; ``schedule`` is (pyramid level, search range in level px[, dof]) passes.
+
+    A pass with dof 4 moves the pose only in the image plane and depth (translation and
+    rotation about the optical axis): a rough start (a detection) is first aligned in
+    2D, where wrong edge hypotheses cannot tilt it, then in full 6-DoF.
+
+    Returns None when the model does not show (too few samples in the image).
+    """
+    T = np.array(T_camera_model, float)
+    # Self-occlusion changes little within one refinement: one z-buffer at the start serves every pass.
+    occlusion = None if model.convex else self_occlusion_map(model, camera, T)
+    for level_index, range_px, *dof in schedule:
+        level = pyramid[level_index]
+        samples = sample_visible(model, camera, T, step_px=step_px, max_samples=max_samples, occlusion_map=occlusion)
+        if len(samples) < 12:
+            return None
+        offsets, found = search_edges(level, samples, range_px)
+        usable = found.any(axis=1)
+        if np.count_nonzero(usable) < 12:
+            break
+        s = samples.subset(usable)
+        offsets, found = offsets[usable], found[usable]
+        targets = s.pixels[:, None, :] + offsets[:, :, None] * s.normals[:, None, :]
+        if np.any(camera.D):
+            flat = targets.reshape(-1, 2)
+            targets_ideal = _ideal(camera, flat).reshape(targets.shape)
+            ahead = _ideal(camera, s.pixels + s.normals) - _ideal(camera, s.pixels)
+            normals_ideal = ahead / np.linalg.norm(ahead, axis=1, keepdims=True)
+        else:
+            targets_ideal, normals_ideal = targets, s.normals
+        T = _gauss_newton(camera, T, s.points_model, targets_ideal, normals_ideal, found,
+                          floor_px=0.5 / level.scale, iterations=iterations,
+                          free=IN_PLANE if dof and dof[0] == 4 else slice(None))
+    samples = sample_visible(model, camera, T, step_px=step_px, max_samples=max_samples, occlusion_map=occlusion)
+    if len(samples) < 12:
+        return None
+    score, residual, H, sigma = _score(camera, pyramid[0], samples, T)
+    cov = np.linalg.pinv(H) * sigma ** 2 if H is not None else np.full((6, 6), np.nan)
+    return RefineResult(T, score, len(samples), cov, residual)
+
+
+def _score(camera, level0: EdgeImage, samples: EdgeSamples, T):
+    """Fraction of samples with an agreeing edge within SCORE_DISTANCE_PX, plus fit statistics."""
+    offsets, found = search_edges(level0, samples, 3)
+    nearest = np.argmin(np.where(found, np.abs(offsets), np.inf), axis=1)
+    offset = offsets[np.arange(len(samples)), nearest]
+    matched = found[np.arange(len(samples)), nearest] & (np.abs(offset) <= SCORE_DISTANCE_PX)
+    score = float(np.count_nonzero(matched)) / len(samples)
+    if np.count_nonzero(matched) < 6:
+        return score, float('nan'), None, float('nan')
+    s = samples.subset(matched)
+    r = offset[matched]
+    P = s.points_model @ T[:3, :3].T + T[:3, 3]
+    J = np.einsum('ij,ijk->ik', s.normals, _pinhole_jacobian(camera, P))
+    sigma = max(float(np.sqrt(np.mean(r * r))), 0.05)
+    return score, float(np.sqrt(np.mean(r * r))), J.T @ J, sigma
+
+
+def covariance_at_point(cov_model: np.ndarray, point_camera: np.ndarray) -> np.ndarray:
+    """Move a (t, w) covariance of the model frame to a point p on the body: dp = dt - [p]x dw."""
+    A = np.eye(6)
+    A[:3, 3:] = -skew(point_camera)
+    return A @ cov_model @ A.T

@@ -1,0 +1,101 @@
+"""Frame-to-frame tracking of several models, re-detection when the score drops, and measurements."""
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ar_tracking.camera.model import CameraModel
+from ar_tracking.geometry.transforms import invert_transform, make_transform, rotation_angle_deg
+from ar_tracking.markerless.detect import Detector
+from ar_tracking.markerless.model import ModelError, ObjectModel
+from ar_tracking.markerless.refine import EdgePyramid, covariance_at_point, edge_pyramid, refine_pose
+
+
+@dataclass
+class ObjectState:
+    """One object in one frame. ``T_camera_model`` is None unless the state is 'tracking'."""
+    name: str
+    state: str                          # searching / tracking / lost
+    score: float = 0.0
+    T_camera_model: np.ndarray | None = None
+    reference_point_camera: np.ndarray | None = None
+    covariance: np.ndarray | None = None   # 6x6 at the reference point, ROS order, camera axes
+
+    @property
+    def T_camera_reference(self) -> np.ndarray | None:
+        """The pose at the reference point (the model's axes, moved to the reference point)."""
+        if self.T_camera_model is None:
+            return None
+        return make_transform(self.T_camera_model[:3, :3], self.reference_point_camera)
+
+
+class ObjectTracker:
+    """Tracks one model: refine from the last pose; below ``min_score`` detect again (if a detector is set)."""
+
+    def __init__(self, model: ObjectModel, camera: CameraModel, detector: Detector | None = None,
+                 min_score: float = 0.5, search_range_px: int = 6):
+        self.model, self.camera, self.detector = model, camera, detector
+        self.min_score = min_score
+        self.search_range_px = search_range_px
+        self.T_camera_model: np.ndarray | None = None
+        self.state = 'searching'
+
+    def init_pose(self, T_camera_model: np.ndarray) -> None:
+        self.T_camera_model = np.asarray(T_camera_model, float)
+
+    def update(self, pyramid: EdgePyramid) -> ObjectState:
+        result = None
+        if self.T_camera_model is not None:
+            # Beyond a few pixels of motion per frame, start one pyramid level up.
+            first = (0, self.search_range_px) if self.search_range_px <= 6 else (1, -(-self.search_range_px // 2))
+            result = refine_pose(self.model, self.camera, pyramid, self.T_camera_model, schedule=(first, (0, 3)))
+            if result is not None and result.score < self.min_score:
+                result = None
+        if result is None and self.detector is not None:
+            result = self.detector.detect(pyramid)
+        if result is None:
+            # 'searching' until a first match; once tracked, a frame without a match is 'lost'.
+            self.state = 'searching' if self.state == 'searching' and self.detector is not None else 'lost'
+            self.T_camera_model = None
+            return ObjectState(self.model.name, self.state)
+        self.state = 'tracking'
+        self.T_camera_model = result.T_camera_model
+        ref = result.T_camera_model[:3, :3] @ self.model.reference_point + result.T_camera_model[:3, 3]
+        return ObjectState(self.model.name, 'tracking', result.score, result.T_camera_model.copy(), ref,
+                           covariance_at_point(result.covariance, ref))
+
+
+class MultiTracker:
+    """Several objects in the same images; the gradient pyramid is computed once per frame."""
+
+    def __init__(self, trackers: list):
+        names = [t.model.name for t in trackers]
+        if len(set(names)) != len(names):
+            raise ModelError(f'two models share a name: {names}; give each a distinct name')
+        self.trackers = trackers
+
+    def update(self, gray: np.ndarray) -> list:
+        pyramid = edge_pyramid(gray, levels=4)
+        return [t.update(pyramid) for t in self.trackers]
+
+
+@dataclass
+class PairMeasurement:
+    """What the operator needs before an insertion: all go to zero when b sits in a."""
+    name_a: str
+    name_b: str
+    distance_m: float               # between the reference points
+    rotation_deg: float             # angle of the relative rotation
+    T_a_b: np.ndarray               # pose of b's reference frame in a's
+    offset_in_a: np.ndarray = field(default=None)   # b's reference point in a's reference frame
+
+
+def measure_pair(a: ObjectState, b: ObjectState) -> PairMeasurement | None:
+    if a.T_camera_model is None or b.T_camera_model is None:
+        return None
+    T_a_b = invert_transform(a.T_camera_reference) @ b.T_camera_reference
+    return PairMeasurement(a.name, b.name, float(np.linalg.norm(b.reference_point_camera - a.reference_point_camera)),
+                           rotation_angle_deg(T_a_b[:3, :3]), T_a_b, T_a_b[:3, 3].copy())
+
+
+def distance_from_camera_m(state: ObjectState) -> float | None:
+    return None if state.reference_point_camera is None else float(np.linalg.norm(state.reference_point_camera))

@@ -1,0 +1,130 @@
+"""Markerless tracker speed (issue 6).
+
+Prints: tracking frames/s at 640x480 for a ~500-triangle model on one core; detection time
+over +-30 deg longitude/latitude, full roll, 0.8-2.5 m (target <= 0.3 s); and OpenCV
+matchTemplate over the same views, rotations and scales as the baseline, with the ratio.
+Threads are pinned to one (OpenCV, BLAS) and times are CPU times of this process, so other
+load on the machine does not inflate them; wall times are printed beside.
+"""
+import os
+
+for _var in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
+    os.environ[_var] = '1'
+
+import tempfile  # noqa: E402
+import time  # noqa: E402
+
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+import trimesh  # noqa: E402
+
+from ar_tracking.camera.model import CameraModel  # noqa: E402
+from ar_tracking.geometry.transforms import make_transform, matrix_from_rpy  # noqa: E402
+from ar_tracking.markerless.detect import Detector, PoseRange, train  # noqa: E402
+from ar_tracking.markerless.model import load_object_model  # noqa: E402
+from ar_tracking.markerless.refine import edge_pyramid  # noqa: E402
+from ar_tracking.markerless.scenes import SceneObject, render_frame, textured_background  # noqa: E402
+from ar_tracking.markerless.tracker import ObjectTracker  # noqa: E402
+
+CAMERA = CameraModel.from_intrinsics(640, 480, 600.0, 600.0, 319.5, 239.5)
+
+
+def tool_mesh() -> trimesh.Trimesh:
+    """A handle (box) with a round shaft (cylinder) and a head (box): ~500 triangles, creases and silhouettes."""
+    handle = trimesh.creation.box(extents=[0.16, 0.05, 0.04]).subdivide().subdivide()
+    shaft = trimesh.creation.cylinder(radius=0.012, height=0.12, sections=64)
+    shaft.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [0, 1, 0]))
+    shaft.apply_translation([0.14, 0, 0])
+    head = trimesh.creation.box(extents=[0.03, 0.06, 0.03]).subdivide()
+    head.apply_translation([0.215, 0, 0])
+    return trimesh.util.concatenate([handle, shaft, head])
+
+
+class Clock:
+    def __enter__(self):
+        self.cpu, self.wall = time.process_time(), time.perf_counter()
+        return self
+
+    def __exit__(self, *exc):
+        self.cpu, self.wall = time.process_time() - self.cpu, time.perf_counter() - self.wall
+
+
+def detection_trials(model, detector, background, trials: int = 10):
+    rng = np.random.default_rng(1)
+    cpu, found, scenes = [], 0, []
+    for _ in range(trials):
+        d = rng.uniform(0.9, 2.3)
+        R = matrix_from_rpy(*np.radians([30 + rng.uniform(-25, 25), 30 + rng.uniform(-25, 25),
+                                         rng.uniform(-180, 180)]))
+        T = make_transform(R, [rng.uniform(-0.1, 0.1) * d, rng.uniform(-0.08, 0.08) * d, d])
+        frame = render_frame(CAMERA, [SceneObject(model.vertices, model.faces, T)], background, rng=rng)
+        scenes.append(frame)
+        with Clock() as clock:
+            result = detector.detect(edge_pyramid(frame))
+        cpu.append(clock.cpu)
+        found += result is not None and np.linalg.norm(result.T_camera_model[:3, 3] - T[:3, 3]) < 0.01 * d
+    return float(np.median(cpu)), found, scenes
+
+
+def main():
+    cv2.setNumThreads(1)
+    path = os.path.join(tempfile.mkdtemp(), 'tool.stl')
+    tool_mesh().export(path)
+    model = load_object_model(path, units='m')
+    print(f'model: {len(model.faces)} triangles, {len(model.edge_points)} candidate edges; one thread')
+    background = textured_background(CAMERA)
+    frames, truth = [], []
+    for k in range(120):
+        T = make_transform(matrix_from_rpy(0.6 + 0.004 * k, 0.5, 0.3 + 0.003 * k), [0.0005 * k, -0.0003 * k, 0.8])
+        frames.append(render_frame(CAMERA, [SceneObject(model.vertices, model.faces, T)], background,
+                                   rng=np.random.default_rng(k)))
+        truth.append(T)
+    tracker = ObjectTracker(model, CAMERA)
+    tracker.init_pose(truth[0])
+    errors = []
+    with Clock() as clock:
+        for frame, T in zip(frames, truth):
+            state = tracker.update(edge_pyramid(frame))
+            if state.T_camera_model is not None:
+                errors.append(np.linalg.norm(state.T_camera_model[:3, 3] - T[:3, 3]) * 1000)
+    print(f'tracking 640x480: {len(frames) / clock.cpu:.0f} frames/s CPU ({len(frames) / clock.wall:.0f} wall), '
+          f'target >= 60; median position error {np.median(errors):.2f} mm, {len(errors)}/{len(frames)} tracked')
+
+    pose_range = PoseRange(longitude_deg=(-30, 30), latitude_deg=(-30, 30), roll_deg=(-180, 180),
+                           distance_m=(0.8, 2.5), reference_rpy_deg=(30, 30, 0))
+    box_path = os.path.join(os.path.dirname(path), 'box.stl')
+    trimesh.creation.box(extents=[0.2, 0.15, 0.1]).export(box_path)
+    for subject in (model, load_object_model(box_path, units='m')):
+        with Clock() as clock:
+            shape = train(subject, CAMERA, pose_range, progress=False)
+            detector = Detector(subject, CAMERA, shape)
+        print(f'training {subject.name}: {len(shape.views)} views -> {detector.n_templates} templates in '
+              f'{clock.cpu:.2f} s CPU')
+        detect_s, found, scenes = detection_trials(subject, detector, background)
+        print(f'detection of {subject.name} over the full range: median {detect_s:.3f} s CPU per image (target '
+              f'<= 0.3 s); {found}/{len(scenes)} found within 1 % of the distance')
+
+    # Baseline (on the last subject, the box): matchTemplate of each trained view's edge template on the Canny
+    # image at 10-degree roll steps and 6 scales over 0.8-2.5 m, i.e. the same pose range searched exhaustively.
+    n_roll = 36
+    scales = shape.distance_m / np.geomspace(0.8, 2.5, 6)
+    with Clock() as clock:
+        edges = cv2.Canny(scenes[0], 40, 120).astype(np.float32)
+        for view in shape.views:
+            for s in scales:
+                for r in np.linspace(0, 2 * np.pi, n_roll, endpoint=False):
+                    c, si = np.cos(r), np.sin(r)
+                    q = (view.offsets_px * s) @ np.array([[c, si], [-si, c]])
+                    size = int(np.ceil(np.abs(q).max())) * 2 + 3
+                    if size >= min(edges.shape):
+                        continue
+                    template = np.zeros((size, size), np.float32)
+                    ij = np.rint(q + size // 2).astype(int)
+                    template[ij[:, 1], ij[:, 0]] = 1
+                    cv2.matchTemplate(edges, template, cv2.TM_CCORR)
+    print(f'baseline cv2.matchTemplate: {clock.cpu:.2f} s CPU per image for {len(shape.views)} views x {n_roll} '
+          f'rolls x {len(scales)} scales; ours is {clock.cpu / detect_s:.1f}x faster')
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,19 @@
+markerless_tracker:
+  ros__parameters:
+    model_files: ['bags/meshes/tool.stl', 'bags/meshes/slot.ply']
+    model_names: ['tool', 'slot']
+    units: m
+    scale: 1.0
+    template_width_m: 0.0
+    min_score: 0.5
+    longitude_deg: [-30.0, 30.0]
+    latitude_deg: [-30.0, 30.0]
+    roll_deg: [-180.0, 180.0]
+    distance_m: [0.8, 2.5]
+    reference_rpy_deg: [0.0, 0.0, 0.0]
+    view_step_deg: 20.0
+    cache_dir: ''
+    sync_slop_ms: 0.0
+    sync_max_wait_ms: 200.0
+    publish_debug_image: false
+    image_transport: raw

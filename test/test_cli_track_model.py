@@ -1,0 +1,83 @@
+"""`ar-tracking track-model` on rendered image files: JSON shape, pose against truth, bad input."""
+import json
+
+import cv2
+import numpy as np
+import pytest
+import trimesh
+
+from ar_tracking.camera.model import CameraModel, save_camera_yaml
+from ar_tracking.cli.main import main
+from ar_tracking.geometry.transforms import make_transform, matrix_from_rpy
+from ar_tracking.markerless.scenes import SceneObject, box_mesh, render_frame, textured_background
+
+CAMERA = CameraModel.from_intrinsics(640, 480, 600.0, 600.0, 319.5, 239.5)
+
+
+@pytest.fixture
+def scene(tmp_path):
+    trimesh.Trimesh(*box_mesh([200, 150, 100])).export(tmp_path / 'box.stl')
+    save_camera_yaml(CAMERA, tmp_path / 'cam.yaml')
+    background = textured_background(CAMERA)
+    truth = []
+    for k in range(3):
+        T = make_transform(matrix_from_rpy(0.5, 0.5 + 0.01 * k, 0.2), [0.01 * k, 0.0, 1.0])
+        frame = render_frame(CAMERA, [SceneObject(*box_mesh([0.2, 0.15, 0.1]), T)], background,
+                             rng=np.random.default_rng(k))
+        cv2.imwrite(str(tmp_path / f'frame{k}.png'), frame)
+        truth.append(T)
+    init = truth[0].copy()
+    init[:3, 3] += [0.004, -0.003, 0.01]
+    (tmp_path / 'init.txt').write_text(' '.join(f'{v:.9f}' for v in init.reshape(-1)))
+    return tmp_path, truth
+
+
+def test_json_with_init_pose(scene, capsys):
+    folder, truth = scene
+    code = main(['track-model', '--model', str(folder / 'box.stl'), '--units', 'mm', '--camera',
+                 str(folder / 'cam.yaml'), '--images', str(folder / 'frame*.png'), '--init-pose',
+                 str(folder / 'init.txt'), '--json'])
+    assert code == 0
+    document = json.loads(capsys.readouterr().out)
+    assert [f['index'] for f in document['frames']] == [0, 1, 2]
+    for frame, T in zip(document['frames'], truth):
+        (obj,) = frame['objects']
+        assert obj['name'] == 'box' and obj['state'] == 'tracking' and 0.5 < obj['score'] <= 1
+        T_est = np.array(obj['T_camera_model'])
+        assert np.linalg.norm(T_est[:3, 3] - T[:3, 3]) < 0.003
+        np.testing.assert_allclose(obj['reference_point_camera'], T_est[:3, 3], atol=1e-9)
+
+
+@pytest.mark.parametrize('extra, message', [
+    (['--units', 'furlong'], 'unit of the model is not given'),
+    (['--init-pose', '/nonexistent/init.txt'], 'cannot read the initial pose'),
+])
+def test_bad_input_exits_with_one_line(scene, capsys, extra, message):
+    folder, _ = scene
+    args = ['track-model', '--model', str(folder / 'box.stl'), '--units', 'mm', '--camera', str(folder / 'cam.yaml'),
+            '--images', str(folder / 'frame*.png')] + extra
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert message in err[-1]
+
+
+def test_bag_input_gives_the_same_poses(scene, tmp_path, capsys):
+    from ar_tracking.bag import BagWriter
+    from msg_adapters.image import array_to_image
+
+    folder, truth = scene
+    bag = tmp_path / 'frames_bag'
+    with BagWriter(bag) as writer:
+        writer.add_topic('/camera/image_raw', 'sensor_msgs/msg/Image')
+        for k in range(3):
+            frame = cv2.imread(str(folder / f'frame{k}.png'), cv2.IMREAD_GRAYSCALE)
+            stamp = 1_000_000_000 + k * 40_000_000
+            writer.write('/camera/image_raw', stamp, array_to_image(frame, 'mono8', stamp, 'camera_optical_frame'))
+    assert main(['track-model', '--model', str(folder / 'box.stl'), '--units', 'mm', '--camera',
+                 str(folder / 'cam.yaml'), '--bag', str(bag), '--topic', '/camera/image_raw', '--init-pose',
+                 str(folder / 'init.txt'), '--json']) == 0
+    document = json.loads(capsys.readouterr().out)
+    assert [f['path_or_stamp'] for f in document['frames']] == [1_000_000_000, 1_040_000_000, 1_080_000_000]
+    for frame, T in zip(document['frames'], truth):
+        T_est = np.array(frame['objects'][0]['T_camera_model'])
+        assert np.linalg.norm(T_est[:3, 3] - T[:3, 3]) < 0.003

@@ -1,0 +1,57 @@
+"""Detection over a pose range: a found pose against truth, the cache, and ranges that cannot work."""
+import numpy as np
+import pytest
+import trimesh
+
+from ar_tracking.camera.model import CameraModel
+from ar_tracking.geometry.transforms import make_transform, matrix_from_rpy
+from ar_tracking.markerless.detect import DetectionError, Detector, PoseRange, train
+from ar_tracking.markerless.model import load_object_model
+from ar_tracking.markerless.refine import edge_pyramid
+from ar_tracking.markerless.scenes import Lighting, SceneObject, box_mesh, render_frame, textured_background
+
+CAMERA = CameraModel.from_intrinsics(640, 480, 600.0, 600.0, 319.5, 239.5)
+
+
+@pytest.fixture(scope='module')
+def box(tmp_path_factory):
+    path = tmp_path_factory.mktemp('m') / 'box.stl'
+    trimesh.Trimesh(*box_mesh([0.2, 0.15, 0.1])).export(path)
+    return load_object_model(path, units='m')
+
+
+def test_detects_within_a_narrow_range_under_a_lighting_change(box, tmp_path):
+    pose_range = PoseRange(longitude_deg=(-10, 10), latitude_deg=(-10, 10), distance_m=(0.9, 1.2),
+                           reference_rpy_deg=(30, 30, 10), view_step_deg=10)
+    shape = train(box, CAMERA, pose_range, cache_dir=tmp_path, progress=False)
+    assert len(list(tmp_path.glob('box-*.npz'))) == 1
+    again = train(box, CAMERA, pose_range, cache_dir=tmp_path, progress=False)
+    assert [v.angles_deg for v in again.views] == [v.angles_deg for v in shape.views]
+    detector = Detector(box, CAMERA, again)
+    T = make_transform(matrix_from_rpy(*np.radians([31, 29, 11])), [0.05, -0.03, 1.05])
+    frame = render_frame(CAMERA, [SceneObject(*box_mesh([0.2, 0.15, 0.1]), T)], textured_background(CAMERA),
+                         Lighting(gain=0.9, gamma=1.3), rng=np.random.default_rng(3))
+    result = detector.detect(edge_pyramid(frame, 4))
+    assert result is not None and result.score > 0.6
+    # A box looks the same turned by 180 degrees about an axis: compare the position only.
+    assert np.linalg.norm(result.T_camera_model[:3, 3] - T[:3, 3]) < 0.005
+    assert detector.detect(edge_pyramid(textured_background(CAMERA).astype(np.uint8), 4)) is None
+
+
+@pytest.mark.parametrize('pose_range, message', [
+    (PoseRange(distance_m=(0.2, 0.6)), 'larger than the'),
+    (PoseRange(distance_m=(2.0, 1.0)), 'positive and ordered'),
+])
+def test_ranges_that_cannot_work(box, pose_range, message):
+    with pytest.raises(DetectionError, match=message) as info:
+        train(box, CAMERA, pose_range, progress=False)
+    assert 'box.stl' in str(info.value)
+
+
+def test_range_that_sees_nothing(tmp_path):
+    # A single open triangle seen from behind only: every view culls it.
+    path = tmp_path / 'leaf.stl'
+    trimesh.Trimesh([[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0]], [[0, 1, 2]]).export(path)
+    leaf = load_object_model(path, units='m', reference_point=[0, 0, 0], require_closed=False)
+    with pytest.raises(DetectionError, match='no view of the pose range shows the model'):
+        train(leaf, CAMERA, PoseRange(longitude_deg=(-20, 20), latitude_deg=(-20, 20)), progress=False)

@@ -1,0 +1,71 @@
+"""Model loading: reference point at the centre of gravity, and one clear error per bad input."""
+import cv2
+import numpy as np
+import pytest
+import trimesh
+
+from ar_tracking.markerless.model import ModelError, load_model, load_object_model, load_planar_template
+
+
+@pytest.fixture
+def meshes(tmp_path):
+    # A plain bar, valid in metres.
+    a = trimesh.creation.box(extents=[0.2, 0.05, 0.05])
+    solid = a
+    solid.export(tmp_path / 'bar.stl')
+    open_mesh = trimesh.creation.box(extents=[0.1, 0.1, 0.1])
+    open_mesh.update_faces(np.arange(len(open_mesh.faces)) != 0)
+    open_mesh.export(tmp_path / 'open.stl')
+    two_cubes = trimesh.util.concatenate([trimesh.creation.box(extents=[0.1] * 3),
+                                          trimesh.creation.box(extents=[0.1] * 3).apply_translation([0.1, 0.1, 0])])
+    two_cubes.export(tmp_path / 'nonmanifold.stl')
+    (tmp_path / 'empty.obj').write_text('# nothing\n')
+    (tmp_path / 'model.xyz').write_text('0 0 0\n')
+    return tmp_path
+
+
+def test_reference_point_defaults_to_centre_of_gravity(tmp_path):
+    # A wedge: its centroid is a third of the way up, not half.
+    prism = trimesh.Trimesh(vertices=[[0, 0, 0], [0.3, 0, 0], [0, 0.3, 0], [0, 0, 0.1], [0.3, 0, 0.1], [0, 0.3, 0.1]],
+                            faces=[[0, 2, 1], [3, 4, 5], [0, 1, 4], [0, 4, 3], [1, 2, 5], [1, 5, 4], [2, 0, 3],
+                                   [2, 3, 5]])
+    assert prism.is_watertight
+    prism.export(tmp_path / 'prism.stl')
+    model = load_object_model(tmp_path / 'prism.stl', units='m')
+    np.testing.assert_allclose(model.reference_point, [0.1, 0.1, 0.05], atol=1e-9)
+    joint = load_object_model(tmp_path / 'prism.stl', units='m', reference_point=[0, 0, 0])
+    np.testing.assert_allclose(joint.reference_point, 0)
+
+
+@pytest.mark.parametrize('name, kwargs, message', [
+    ('empty.obj', {'units': 'm'}, 'empty'),
+    ('open.stl', {'units': 'm'}, 'not a closed solid'),
+    ('nonmanifold.stl', {'units': 'm'}, 'not a closed solid'),
+    ('bar.stl', {'units': None}, 'unit of the model is not given'),
+    ('bar.stl', {'units': 'mm'}, 'wrong unit'),
+    ('model.xyz', {'units': 'm'}, 'unknown model format'),
+    ('missing.stl', {'units': 'm'}, 'not found'),
+])
+def test_bad_models_name_the_file(meshes, name, kwargs, message):
+    with pytest.raises(ModelError, match=message) as info:
+        load_object_model(meshes / name, **kwargs)
+    assert name in str(info.value)
+
+
+def test_planar_template(tmp_path):
+    image = np.full((120, 160), 200, np.uint8)
+    cv2.rectangle(image, (30, 20), (130, 100), 40, -1)
+    cv2.imwrite(str(tmp_path / 'poster.png'), image)
+    model = load_planar_template(tmp_path / 'poster.png', width_m=0.32)
+    assert model.planar and len(model.edge_points) > 100
+    # Edge points lie on the dark rectangle (2 mm per template pixel) and on the pattern's outline.
+    xy = model.edge_points.mean(axis=1)[:, :2]
+    inner = np.abs(xy).max(axis=1) < 0.11
+    assert np.abs(xy[inner, 0]).max() == pytest.approx(0.1, abs=0.006)
+    outline = ~inner
+    assert np.allclose(np.maximum(np.abs(xy[outline, 0]) / 0.16, np.abs(xy[outline, 1]) / 0.12), 1.0)
+    with pytest.raises(ModelError, match='physical width'):
+        load_model(tmp_path / 'poster.png')
+    cv2.imwrite(str(tmp_path / 'flat.png'), np.full((50, 50), 128, np.uint8))
+    with pytest.raises(ModelError, match='too few edges'):
+        load_planar_template(tmp_path / 'flat.png', width_m=0.1)

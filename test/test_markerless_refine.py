@@ -1,0 +1,155 @@
+"""Accuracy of the edge-based 6-DoF refinement on rendered frames with noise and lighting changes.
+
+Truth is the pose the frame was rendered at (simulator rasteriser). Thresholds are the
+acceptance figures of issue 6.
+"""
+import numpy as np
+import pytest
+import trimesh
+
+from ar_tracking.camera.model import CameraModel
+from ar_tracking.geometry.transforms import make_transform, matrix_from_rpy, rotation_angle_deg, rotvec_to_matrix
+from ar_tracking.markerless.model import load_object_model
+from ar_tracking.markerless.refine import edge_pyramid, refine_pose
+from ar_tracking.markerless.scenes import (Lighting, SceneObject, box_mesh, occluder_texture, render_frame,
+                                           textured_background)
+from ar_tracking.markerless.tracker import ObjectTracker
+
+PAL = CameraModel.from_intrinsics(720, 576, 800.0, 800.0, 359.5, 287.5, D=(-0.05, 0.02, 0, 0, 0))
+VGA = CameraModel.from_intrinsics(640, 480, 600.0, 600.0, 319.5, 239.5)
+BOX_SIZE = (0.2, 0.15, 0.1)
+MIN_SCORE = 0.5
+
+
+@pytest.fixture(scope='module')
+def box(tmp_path_factory):
+    path = tmp_path_factory.mktemp('models') / 'box.stl'
+    trimesh.Trimesh(*box_mesh(BOX_SIZE)).export(path)
+    return load_object_model(path, units='m')
+
+
+def perturbed(T, rng, trans_m=0.01, rot_deg=2.0):
+    axis = rng.normal(size=3)
+    axis *= np.radians(rot_deg) / np.linalg.norm(axis)
+    return make_transform(rotvec_to_matrix(axis) @ T[:3, :3], T[:3, 3] + rng.normal(size=3) * trans_m / np.sqrt(3))
+
+
+@pytest.mark.parametrize('distance_m', [1.0, 1.3, 1.5, 2.0])
+def test_distance_from_camera_within_half_a_percent(box, distance_m):
+    rng = np.random.default_rng(int(distance_m * 10))
+    background = textured_background(PAL)
+    errors = []
+    for k, (gain, gamma) in enumerate([(1.0, 1.0), (0.6, 1.6), (1.3, 0.7)]):
+        R = matrix_from_rpy(0.4 + 0.1 * k, 0.6, 0.3 * k)
+        T = make_transform(R, [0.04 * k, -0.03, 0.0])
+        T[2, 3] = np.sqrt(distance_m ** 2 - T[0, 3] ** 2 - T[1, 3] ** 2)
+        frame = render_frame(PAL, [SceneObject(*box_mesh(BOX_SIZE), T)], background, Lighting(gain=gain, gamma=gamma),
+                             noise_sigma=3.0, rng=rng)
+        result = refine_pose(box, PAL, edge_pyramid(frame, 4), perturbed(T, rng, 0.005 * distance_m, 1.5),
+                             schedule=((2, 6), (1, 6), (0, 4), (0, 2)))
+        assert result.score >= MIN_SCORE
+        errors.append(np.linalg.norm(result.T_camera_model[:3, 3]) / distance_m - 1)
+    print(f'distance {distance_m} m: errors {np.round(np.array(errors) * 100, 3).tolist()} %')
+    assert np.max(np.abs(errors)) <= 0.005, errors
+
+
+def test_rotation_between_three_positions_within_a_degree(box):
+    """The object turns 34 then 65 degrees about a tilted axis; each rest position is measured while tracking."""
+    rng = np.random.default_rng(5)
+    background = textured_background(VGA, seed=3)
+    base = matrix_from_rpy(0.5, 0.3, 0.0)
+    axis = np.array([0.2, 1.0, 0.3]) / np.linalg.norm([0.2, 1.0, 0.3])
+    angles_deg = [0.0, 34.0, 99.0]
+    poses = [make_transform(rotvec_to_matrix(axis * np.radians(a)) @ base, [0.02, -0.01, 1.2]) for a in angles_deg]
+    tracker = ObjectTracker(box, VGA)
+    tracker.init_pose(perturbed(poses[0], rng))
+    estimates = []
+    for k, T in enumerate(poses):
+        start = angles_deg[max(k - 1, 0)]
+        # Move between the rest positions in ~2-degree steps, as a real sequence would.
+        for a in np.linspace(start, angles_deg[k], max(2, int(abs(angles_deg[k] - start) / 2)))[1:] if k else [0.0]:
+            Ts = make_transform(rotvec_to_matrix(axis * np.radians(a)) @ base, T[:3, 3])
+            frame = render_frame(VGA, [SceneObject(*box_mesh(BOX_SIZE), Ts)], background,
+                                 Lighting(gain=0.8 + 0.004 * a), noise_sigma=2.0, rng=rng)
+            state = tracker.update(edge_pyramid(frame, 4))
+            assert state.state == 'tracking'
+        estimates.append(state.T_camera_model)
+    for (i, j) in [(0, 1), (1, 2)]:
+        measured = rotation_angle_deg(estimates[i][:3, :3].T @ estimates[j][:3, :3])
+        print(f'rotation {angles_deg[j] - angles_deg[i]:g} deg measured {measured:.3f} deg')
+        assert abs(measured - (angles_deg[j] - angles_deg[i])) <= 1.0, (i, j, measured)
+
+
+def _occluder_for(fraction, T_box, background):
+    """A textured plate in front of the box, slid in from the left until it hides ``fraction`` of the silhouette."""
+    plate = trimesh.creation.box(extents=[0.4, 0.4, 0.002])
+    V, F = np.asarray(plate.vertices), np.asarray(plate.faces)
+    texture = occluder_texture(VGA)
+    _, (full,) = render_frame(VGA, [SceneObject(*box_mesh(BOX_SIZE), T_box)], background, noise_sigma=0,
+                              supersample=1, return_masks=True)
+    lo, hi = -0.45, 0.0
+    for _ in range(14):
+        x = 0.5 * (lo + hi)
+        occ = SceneObject(V, F, make_transform(np.eye(3), [x, 0.0, 0.4]), texture=texture)
+        _, (seen, _) = render_frame(VGA, [SceneObject(*box_mesh(BOX_SIZE), T_box), occ], background, noise_sigma=0,
+                                    supersample=1, return_masks=True)
+        hidden = 1 - seen.sum() / full.sum()
+        lo, hi = (x, hi) if hidden < fraction else (lo, x)
+    return occ
+
+
+OCCLUSION_CASES = [  # hidden fraction of the silhouette, max median error (mm, degrees): issue 6
+    (0.15, 1.0, 0.5),
+    (0.30, 2.0, 1.0),
+    (0.40, 4.0, 2.0),
+]
+
+
+def test_occlusion_by_a_textured_plate(box):
+    background = textured_background(VGA, seed=7)
+    T_box = make_transform(matrix_from_rpy(0.5, 0.5, 0.2), [0.0, 0.0, 0.5])
+    median_scores = []
+    for fraction, max_mm, max_deg in OCCLUSION_CASES:
+        rng = np.random.default_rng(int(fraction * 100))
+        occluder = _occluder_for(fraction, T_box, background)
+        tracker = ObjectTracker(box, VGA, min_score=0.2)
+        tracker.init_pose(perturbed(T_box, rng, 0.005, 1.0))
+        t_err, r_err, scores = [], [], []
+        for k in range(8):
+            T = T_box.copy()
+            T[:3, 3] += [0.002 * np.sin(k), 0.002 * np.cos(k), 0.0]
+            frame = render_frame(VGA, [SceneObject(*box_mesh(BOX_SIZE), T), occluder], background,
+                                 Lighting(gain=1.0 + 0.1 * np.sin(k)), noise_sigma=2.0, rng=rng)
+            state = tracker.update(edge_pyramid(frame, 4))
+            t_err.append(np.linalg.norm(state.T_camera_model[:3, 3] - T[:3, 3]) * 1000)
+            r_err.append(rotation_angle_deg(state.T_camera_model[:3, :3].T @ T[:3, :3]))
+            scores.append(state.score)
+        print(f'occlusion {fraction:.0%}: median {np.median(t_err):.2f} mm, {np.median(r_err):.3f} deg, '
+              f'score {np.median(scores):.3f}')
+        assert np.median(t_err) <= max_mm and np.median(r_err) <= max_deg, (fraction, np.median(t_err),
+                                                                             np.median(r_err))
+        median_scores.append(np.median(scores))
+    # The score is the fraction of model edge points matched: it falls as the occluder hides more.
+    assert all(a > b for a, b in zip(median_scores, median_scores[1:])), median_scores
+
+
+def test_still_object_tracks_as_well_as_a_moving_one(box):
+    background = textured_background(VGA, seed=11)
+    errors = {}
+    for motion in ('still', 'moving'):
+        rng = np.random.default_rng(0)
+        T0 = make_transform(matrix_from_rpy(0.4, 0.5, 0.1), [0.0, 0.0, 1.0])
+        tracker = ObjectTracker(box, VGA)
+        tracker.init_pose(perturbed(T0, rng))
+        e = []
+        for k in range(15):
+            T = T0.copy()
+            if motion == 'moving':
+                T[:3, 3] += [0.004 * k, -0.002 * k, 0.003 * k]
+            frame = render_frame(VGA, [SceneObject(*box_mesh(BOX_SIZE), T)], background, noise_sigma=2.0, rng=rng)
+            state = tracker.update(edge_pyramid(frame, 4))
+            e.append(np.linalg.norm(state.T_camera_model[:3, 3] - T[:3, 3]) * 1000)
+        errors[motion] = np.median(e[3:])
+    print(f'median position error: still {errors["still"]:.3f} mm, moving {errors["moving"]:.3f} mm')
+    assert errors['still'] <= max(1.5 * errors['moving'], 1.0), errors
+    assert errors['still'] <= 2.0, errors

@@ -1,0 +1,83 @@
+"""Tracking state, planar templates and several objects, on rendered frames (the 450-frame length test
+runs on a simulator bag: test_markerless_simulator.py)."""
+import numpy as np
+import pytest
+import trimesh
+
+from ar_tracking.camera.model import CameraModel
+from ar_tracking.geometry.transforms import make_transform, matrix_from_rpy
+from ar_tracking.markerless.model import ModelError, load_object_model
+from ar_tracking.markerless.scenes import Lighting, SceneObject, box_mesh, render_frame, textured_background
+from ar_tracking.markerless.tracker import MultiTracker, ObjectTracker, distance_from_camera_m, measure_pair
+
+CAMERA = CameraModel.from_intrinsics(720, 576, 800.0, 800.0, 359.5, 287.5)
+SIZE = (0.15, 0.10, 0.08)
+
+
+@pytest.fixture(scope='module')
+def mesh_path(tmp_path_factory):
+    path = tmp_path_factory.mktemp('m') / 'part.stl'
+    trimesh.Trimesh(*box_mesh(SIZE)).export(path)
+    return path
+
+
+def test_nothing_in_view_is_lost_without_a_pose(mesh_path):
+    model = load_object_model(mesh_path, units='m')
+    tracker = ObjectTracker(model, CAMERA)
+    tracker.init_pose(make_transform(np.eye(3), [0, 0, 1.0]))
+    from ar_tracking.markerless.refine import edge_pyramid
+    state = tracker.update(edge_pyramid(textured_background(CAMERA).astype(np.uint8), 4))
+    assert state.state == 'lost' and state.T_camera_model is None and state.reference_point_camera is None
+
+
+def test_names_must_differ(mesh_path):
+    model = load_object_model(mesh_path, units='m')
+    with pytest.raises(ModelError, match='share a name'):
+        MultiTracker([ObjectTracker(model, CAMERA), ObjectTracker(model, CAMERA)])
+
+
+def poster(path):
+    """A printed pattern: dark blobs and a frame on white, 400 x 300 px."""
+    import cv2
+    rng = np.random.default_rng(0)
+    image = np.full((300, 400), 220, np.uint8)
+    for _ in range(12):
+        x, y = (int(v) for v in rng.integers(20, 380, 2))
+        cv2.circle(image, (x, min(y, 280)), int(rng.integers(10, 40)), int(rng.integers(0, 120)), -1)
+    cv2.rectangle(image, (30, 30), (369, 269), 30, 6)
+    cv2.imwrite(str(path), image)
+    return image
+
+
+def test_planar_template_tracks_under_a_lighting_change(tmp_path):
+    from ar_tracking.markerless.model import load_planar_template
+    from ar_tracking.markerless.refine import edge_pyramid
+    from ar_tracking.markerless.scenes import render_template
+
+    camera = CameraModel.from_intrinsics(640, 480, 600.0, 600.0, 319.5, 239.5)
+    image = poster(tmp_path / 'poster.png')
+    model = load_planar_template(tmp_path / 'poster.png', width_m=0.4)
+    tracker = ObjectTracker(model, camera)
+    background = textured_background(camera)
+    rng = np.random.default_rng(1)
+    errors = []
+    for k in range(10):
+        T = make_transform(matrix_from_rpy(0.3 + 0.01 * k, -0.2, 0.1), [0.01 * k, 0.0, 1.0])
+        frame = render_template(camera, image, 0.4, T, background, Lighting(gain=0.8, gamma=1.3), rng=rng)
+        if k == 0:
+            tracker.init_pose(make_transform(T[:3, :3], T[:3, 3] + [0.005, -0.004, 0.01]))
+        state = tracker.update(edge_pyramid(frame))
+        assert state.state == 'tracking' and state.score > 0.8
+        errors.append(np.linalg.norm(state.T_camera_model[:3, 3] - T[:3, 3]))
+    assert np.median(errors) < 0.001, errors
+
+
+def test_template_larger_than_the_image_is_refused(tmp_path):
+    from ar_tracking.markerless.detect import DetectionError, PoseRange, train
+    from ar_tracking.markerless.model import load_planar_template
+
+    poster(tmp_path / 'poster.png')
+    model = load_planar_template(tmp_path / 'poster.png', width_m=0.4)
+    with pytest.raises(DetectionError, match='poster.png.*larger than the 640x480 image'):
+        train(model, CameraModel.from_intrinsics(640, 480, 600.0, 600.0, 319.5, 239.5),
+              PoseRange(distance_m=(0.2, 1.0)), progress=False)

@@ -1,0 +1,74 @@
+"""The markerless_tracker node over real DDS: poses, distance, objects, and 'lost' without a made-up pose."""
+import time
+
+import numpy as np
+import pytest
+import rclpy
+import trimesh
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import Float64
+from visualization_msgs.msg import MarkerArray
+
+from ar_tracking.camera.model import CameraModel
+from ar_tracking.geometry.transforms import make_transform, matrix_from_rpy
+from ar_tracking.markerless.scenes import SceneObject, box_mesh, render_frame, textured_background
+from msg_adapters.camera_info import model_to_camera_info
+from msg_adapters.image import array_to_image
+from msg_adapters.pose import pose_with_covariance_to_pose
+
+CAMERA = CameraModel.from_intrinsics(640, 480, 600.0, 600.0, 319.5, 239.5)
+
+
+@pytest.mark.ros
+def test_node_tracks_a_box_then_reports_lost(tmp_path):
+    from ar_tracking.nodes.markerless_tracker import MarkerlessTrackerNode
+
+    path = tmp_path / 'box.stl'
+    trimesh.Trimesh(*box_mesh([0.2, 0.15, 0.1])).export(path)
+    T = make_transform(matrix_from_rpy(0.5, 0.5, 0.2), [0.02, 0.01, 1.0])
+    background = textured_background(CAMERA)
+    frames = [render_frame(CAMERA, [SceneObject(*box_mesh([0.2, 0.15, 0.1]), T)], background)] * 3 + [background.astype(np.uint8)]
+    rclpy.init()
+    try:
+        tracker = MarkerlessTrackerNode(parameter_overrides=[
+            Parameter('model_files', value=[str(path)]), Parameter('model_names', value=['box']),
+            Parameter('distance_m', value=[0.9, 1.1]), Parameter('longitude_deg', value=[-10.0, 10.0]),
+            Parameter('latitude_deg', value=[-10.0, 10.0]), Parameter('reference_rpy_deg', value=[28.6, 28.6, 11.5]),
+            Parameter('view_step_deg', value=10.0)])
+        probe = Node('probe')
+        poses, distances, objects = [], [], []
+        probe.create_subscription(PoseWithCovarianceStamped, '/markerless/box/pose', poses.append, 10)
+        probe.create_subscription(Float64, '/markerless/box/distance', distances.append, 10)
+        probe.create_subscription(MarkerArray, '/markerless/objects', objects.append, 10)
+        image_pub = probe.create_publisher(Image, '/camera/image_raw', 10)
+        info_pub = probe.create_publisher(CameraInfo, '/camera/camera_info', 10)
+        executor = rclpy.executors.SingleThreadedExecutor()
+        executor.add_node(tracker)
+        executor.add_node(probe)
+        deadline = time.monotonic() + 10
+        while image_pub.get_subscription_count() == 0 or len(objects) == 0 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+            if image_pub.get_subscription_count() and probe.count_subscribers('/markerless/objects'):
+                break
+        for k, frame in enumerate(frames):
+            stamp = 1_000_000_000 + k * 33_000_000
+            info_pub.publish(model_to_camera_info(CAMERA, stamp, 'camera_optical_frame'))
+            image_pub.publish(array_to_image(frame, 'mono8', stamp, 'camera_optical_frame'))
+            deadline = time.monotonic() + 20
+            while len(objects) <= k and time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.05)
+        assert len(objects) == len(frames)
+        # Three frames tracked, the empty one 'lost' and without a pose.
+        assert len(poses) == 3 and len(distances) == 3
+        pose = pose_with_covariance_to_pose(poses[-1])
+        assert np.linalg.norm(pose.T[:3, 3] - T[:3, 3]) < 0.005
+        assert abs(distances[-1].data - np.linalg.norm(T[:3, 3])) < 0.005
+        assert [m.action for m in objects[-1].markers if m.ns == 'box'] == [2]
+        assert tracker.states[0].state == 'lost'
+        tracker.destroy_node()
+        probe.destroy_node()
+    finally:
+        rclpy.try_shutdown()
