@@ -13,6 +13,13 @@ nodes:
     parameters: {dictionary: DICT_APRILTAG_36h11, backend: apriltag, targets_file: $(dirname)/demo/tags_map.yaml,
                  image_transport: compressed}
     remaps: {markers/targets: markers/tags/targets}
+  - executable: markerless_tracker
+    param_files: [markerless_tracker.yaml]
+    parameters:
+      model_files: ['$(dirname)/../bags/meshes/tool.stl']
+      model_names: [tool]
+      distance_m: [0.5, 2.8]
+      image_transport: compressed
   - executable: imu_ekf
     param_files: [imu_ekf.yaml]
   - executable: fusion
@@ -24,7 +31,7 @@ nodes:
     param_files: [overlay.yaml]
     parameters:
       image_transport: compressed
-      target_topics: ['/markers/targets', '/markers/tags/targets']
+      target_topics: ['/markers/targets', '/markers/tags/targets', '/markerless/objects']
       # Where the scene's targets are (as fusion knows them), drawn through the fused pose when unseen.
       world_targets: [marker_7, map]
       world_target_poses: [0.2, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
