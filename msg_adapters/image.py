@@ -140,6 +140,16 @@ def array_to_image(array: np.ndarray, encoding: str, stamp_ns: int = 0, frame_id
         data=array.reshape(-1).view(np.uint8))
 
 
+def image_encoding(msg) -> str:
+    """The encoding a sensor_msgs/Image declares (to write a processed frame back the same way)."""
+    return str(msg.encoding)
+
+
+def compressed_format(msg):
+    """(original encoding or None, codec, compressed encoding) of a CompressedImage's format string."""
+    return parse_compressed_format(str(msg.format))
+
+
 def parse_compressed_format(fmt: str):
     """image_transport format string -> (original encoding or None, codec, compressed encoding or None).
 

@@ -80,7 +80,6 @@ def test_truth_gaps_longer_than_max_dt_are_counted_not_hidden(sim, tmp_path, cap
 @pytest.mark.parametrize('case, reason', [
     ('not_pose', 'not a pose type'),
     ('no_overlap', 'no stamps overlap'),
-    ('non_finite', 'NaN'),
     ('missing_topic', "no topic '/nope'"),
 ])
 def test_bad_bag_input_is_one_clear_error(sim, tmp_path, capsys, case, reason):
@@ -90,21 +89,26 @@ def test_bad_bag_input_is_one_clear_error(sim, tmp_path, capsys, case, reason):
     elif case == 'no_overlap':
         late = _pose_bag(tmp_path / 'late', np.arange(100.0, 108.0, 0.1), np.zeros((80, 3)))
         code = _evaluate(path, late, truth_topic='/est/pose')
-    elif case == 'missing_topic':
-        code = _evaluate(path, path, truth_topic='/nope')
     else:
-        with BagWriter(tmp_path / 'nan') as bag:
-            bag.add_topic('/est/pose', POSE)
-            for k in range(20):
-                msg = PoseStamped()
-                msg.header.stamp.sec = k
-                msg.pose.orientation.w = 1.0
-                msg.pose.position.x = float('nan') if k == 7 else 0.0
-                bag.write('/est/pose', k * 1_000_000_000, msg)
-        code = _evaluate(tmp_path / 'nan', path, estimate_topic='/est/pose')
+        code = _evaluate(path, path, truth_topic='/nope')
     assert code == 2
     err = capsys.readouterr().err
     assert reason in err and err.count('\n') == 1
+
+
+def test_a_non_finite_pose_is_excluded_and_counted(sim, tmp_path, capsys):
+    path, _ = sim
+    with BagWriter(tmp_path / 'nan') as bag:
+        bag.add_topic('/est/pose', POSE)
+        for k in range(8):
+            msg = PoseStamped()
+            msg.header.stamp.sec = k
+            msg.pose.orientation.w = 1.0
+            msg.pose.position.x = float('nan') if k == 5 else 0.0
+            bag.write('/est/pose', k * 1_000_000_000, msg)
+    assert _evaluate(tmp_path / 'nan', path, estimate_topic='/est/pose') == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc['excluded_nonfinite'] == 1 and doc['ate']['pairs'] == 7
 
 
 def test_reader_errors_are_typed(sim):

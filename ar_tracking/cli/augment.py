@@ -19,8 +19,8 @@ from ar_tracking.evaluation.bag_trajectory import read_bag_trajectory
 from ar_tracking.evaluation.interpolate import interpolate_at
 from ar_tracking.geometry import invert_transform
 from msg_adapters.camera_info import camera_info_to_model
-from msg_adapters.image import (array_to_compressed, array_to_image, compressed_to_array, image_to_array,
-                                parse_compressed_format)
+from msg_adapters.image import (array_to_compressed, array_to_image, compressed_format, compressed_to_array,
+                                image_encoding, image_to_array)
 from msg_adapters.time import header_fields
 
 IMAGE = 'sensor_msgs/msg/Image'
@@ -88,7 +88,7 @@ class _Painter:
         layer = self.layer(topic, stamp_ns)
         if layer is None:
             return None
-        encoding = str(msg.encoding)
+        encoding = image_encoding(msg)
         return array_to_image(composite(image_to_array(msg), encoding, layer), encoding, stamp_ns, frame_id)
 
     def compressed(self, topic, msg, quality):
@@ -96,7 +96,7 @@ class _Painter:
         layer = self.layer(topic, stamp_ns)
         if layer is None:
             return None
-        original, codec, _ = parse_compressed_format(str(msg.format))
+        original, codec, _ = compressed_format(msg)
         image = compressed_to_array(msg)
         encoding = original or ('mono8' if image.ndim == 2 else 'bgr8')
         return array_to_compressed(composite(image, encoding, layer), fmt=codec, quality=quality,

@@ -3,6 +3,7 @@ import numpy as np
 
 from ar_tracking.bag import open_bag
 from ar_tracking.evaluation.trajectory import Trajectory, TrajectoryError
+from msg_adapters import MessageError
 from msg_adapters import pose as pose_adapters
 
 POSE_READERS = {
@@ -23,11 +24,19 @@ def read_bag_trajectory(path, topic: str) -> Trajectory:
     if reader is None:
         raise TrajectoryError(f'{path}: topic {topic!r} is {types[topic]}, not a pose type '
                               f'({", ".join(POSE_READERS)})')
-    stamps, matrices = [], []
+    stamps, matrices, refused = [], [], []
     for record in bag.messages(topics=[topic]):
-        pose = reader(record.message)
+        try:
+            pose = reader(record.message)
+        except MessageError as exc:
+            # One bad message (a NaN quaternion) is excluded and counted, not the end of the read.
+            refused.append((record.log_time_ns, str(exc)))
+            continue
         stamps.append(pose.stamp_ns)
         matrices.append(pose.T)
     if not stamps:
-        raise TrajectoryError(f'{path}: topic {topic!r} holds no messages')
-    return Trajectory.from_matrices(np.array(stamps), np.array(matrices), name=topic)
+        why = f'; all {len(refused)} refused, first: {refused[0][1]}' if refused else ''
+        raise TrajectoryError(f'{path}: topic {topic!r} holds no usable pose messages{why}')
+    trajectory = Trajectory.from_matrices(np.array(stamps), np.array(matrices), name=topic)
+    trajectory.excluded_nonfinite += len(refused)
+    return trajectory
