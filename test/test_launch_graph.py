@@ -121,7 +121,8 @@ def test_the_stack_graph_names_every_node_of_the_package_with_its_param_file():
     document = yaml.safe_load((REPO / 'params' / 'stack.launch.yaml').read_text())
     package_nodes = {ep.name for ep in importlib.metadata.distribution('ar_tracking').entry_points
                      if ep.group == 'console_scripts' and ep.value.startswith('ar_tracking.nodes.')}
-    assert {node['executable'] for node in document['nodes']} == package_nodes - {'relay'}
+    tooling = {'relay', 'bag_player', 'bag_recorder'}     # not part of the tracking stack
+    assert {node['executable'] for node in document['nodes']} == package_nodes - tooling
     for node in document['nodes']:
         assert node['param_files'] == [f"{node['executable']}.yaml"]
 

@@ -64,8 +64,10 @@ def run_in_process(graph, log=None) -> int:
     except GraphError:
         raise
     except Exception:  # noqa: BLE001 -- a callback raised: report it, stop the graph
-        log('a node raised, stopping the graph:\n' + traceback.format_exc().rstrip())
-        return 1
+        # With the context already shut down, it is a signal that caught a callback mid-publish: a clean stop.
+        if rclpy.ok():
+            log('a node raised, stopping the graph:\n' + traceback.format_exc().rstrip())
+            return 1
     finally:
         executor.shutdown()
         for node in nodes:
