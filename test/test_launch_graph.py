@@ -52,7 +52,7 @@ BAD_GRAPHS = [
     ('not a mapping', '- executable: relay', 'non-empty list "nodes"'),
     ('no nodes', {'nodes': []}, 'non-empty list "nodes"'),
     ('stray top-level key', {'nodes': [{'executable': 'relay'}], 'node': []}, 'unknown top-level key(s) node'),
-    ('broken YAML', 'nodes: [', 'not YAML'),
+    ('broken YAML', 'nodes: [', 'not valid YAML'),
     ('no executable', {'nodes': [{'name': 'a'}]}, 'node 1: "executable" (a string) is required'),
     ('unknown executable', {'nodes': [{'executable': 'no_such_node'}]}, "unknown executable 'no_such_node'"),
     ('entry point of no module', {'nodes': [{'executable': 'no.such.module:main'}]},

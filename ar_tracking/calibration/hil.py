@@ -24,6 +24,7 @@ import yaml
 
 from ar_tracking.calibration import CalibrationError
 from ar_tracking.camera.model import CameraModel
+from ar_tracking.errors import read_yaml
 
 ARCSEC_PER_RAD = 180.0 / np.pi * 3600.0
 
@@ -129,12 +130,7 @@ class HilModel:
     @classmethod
     def load(cls, path) -> 'HilModel':
         path = Path(path)
-        try:
-            data = yaml.safe_load(path.read_text())
-        except OSError as exc:
-            raise CalibrationError(f'{path}: cannot read HIL model ({exc.strerror})') from exc
-        except yaml.YAMLError as exc:
-            raise CalibrationError(f'{path}: not valid YAML ({exc})') from exc
+        data = read_yaml(path, CalibrationError, 'HIL model')
         try:
             degree = int(data['degree'])
             maps = {}

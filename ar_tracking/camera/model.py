@@ -11,7 +11,7 @@ import cv2
 import numpy as np
 import yaml
 
-from ar_tracking.errors import ArTrackingError
+from ar_tracking.errors import ArTrackingError, read_yaml
 
 DISTORTION_MODELS = ('plumb_bob', 'rational_polynomial', 'equidistant')
 
@@ -157,12 +157,7 @@ class CameraModel:
 def load_camera_yaml(path) -> CameraModel:
     """Read the ROS calibration YAML (camera_calibration / camera_info_manager format)."""
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise CameraModelError(f'{path}: cannot read camera calibration ({exc.strerror})') from exc
-    except yaml.YAMLError as exc:
-        raise CameraModelError(f'{path}: not valid YAML ({exc})') from exc
+    data = read_yaml(path, CameraModelError, 'camera calibration')
     if not isinstance(data, dict):
         raise CameraModelError(f'{path}: expected a mapping with image_width, camera_matrix, ...')
 

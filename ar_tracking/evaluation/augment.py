@@ -29,10 +29,9 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import yaml
 
 from ar_tracking.camera.model import CameraModel
-from ar_tracking.errors import ArTrackingError
+from ar_tracking.errors import ArTrackingError, read_yaml
 from ar_tracking.geometry.transforms import invert_transform, make_transform
 from ar_tracking.meshes import Mesh
 from ar_tracking.render.canvas import canvas_for
@@ -76,12 +75,7 @@ class OccluderSpec:
 
 def load_occluders(path) -> OccluderSpec:
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise AugmentError(f'{path}: cannot read the occluder file ({exc.strerror})') from exc
-    except yaml.YAMLError as exc:
-        raise AugmentError(f'{path}: not valid YAML ({exc})') from exc
+    data = read_yaml(path, AugmentError, 'the occluder file')
     try:
         return _parse(_Section(data, '', str(path)), path.parent)
     except ScenarioError as exc:

@@ -6,13 +6,13 @@ reads it without ROS so that ``ar-tracking fuse-bag`` and the node share one con
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from ar_tracking.fusion import FusionInputError
 from ar_tracking.fusion.engine import EngineConfig
 from ar_tracking.fusion.filter import FilterNoise
 from ar_tracking.fusion.gps import Datum
 from ar_tracking.geometry.transforms import make_transform, matrix_from_rpy, quat_xyzw_to_matrix
+from ar_tracking.errors import read_yaml
 
 # name: (default, description, (low, high) or None)
 FUSION_PARAMETERS = {
@@ -54,10 +54,7 @@ FUSION_PARAMETERS = {
 
 def load_params(path, node_name: str = 'fusion') -> dict:
     """The ros__parameters of ``node_name`` in a ROS 2 params file, over the defaults."""
-    try:
-        document = yaml.safe_load(Path(path).read_text())
-    except yaml.YAMLError as exc:
-        raise FusionInputError(f'{path}: not valid YAML ({exc})') from None
+    document = read_yaml(path, FusionInputError, 'fusion parameters')
     section = None
     for key in (node_name, f'/{node_name}', '/**'):
         if isinstance(document, dict) and isinstance(document.get(key), dict):

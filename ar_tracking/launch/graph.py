@@ -23,7 +23,7 @@ from pathlib import Path
 
 import yaml
 
-from ar_tracking.errors import ArTrackingError
+from ar_tracking.errors import ArTrackingError, read_yaml
 
 NODE_KEYS = {'executable', 'name', 'namespace', 'param_files', 'parameters', 'remaps', 'respawn', 'respawn_delay'}
 # ROS 2 name rules (rcl_validate_node_name, rmw_validate_namespace), without the length limits.
@@ -120,10 +120,7 @@ def check_param_file(path: Path) -> None:
     """A ROS parameter file: a mapping of node names (or /**) to {ros__parameters: {...}}."""
     if not path.is_file():
         raise GraphError(f'parameter file {path} not found')
-    try:
-        document = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise GraphError(f'parameter file {path} is not YAML: {exc}'.replace('\n', ' ')) from None
+    document = read_yaml(path, GraphError, 'parameter file')
     if not isinstance(document, dict) or not document:
         raise GraphError(f'parameter file {path}: expected "<node name or /**>: ros__parameters: ..." at the top')
 
@@ -233,10 +230,7 @@ def load_graph(path) -> Graph:
     path = Path(path)
     if not path.is_file():
         raise GraphError(f'graph file {path} not found')
-    try:
-        document = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise GraphError(f'{path}: not YAML: {exc}'.replace('\n', ' ')) from None
+    document = read_yaml(path, GraphError, 'graph file')
     if not isinstance(document, dict) or not isinstance(document.get('nodes'), list) or not document['nodes']:
         raise GraphError(f'{path}: expected a mapping with a non-empty list "nodes"')
     extra = set(document) - {'nodes'}
