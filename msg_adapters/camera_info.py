@@ -69,3 +69,10 @@ def model_to_camera_info(model: CameraModel, stamp_ns: int = 0, frame_id: str = 
         d=_matrix(model.D, model.D.size, 'D', what), k=_matrix(model.K, 9, 'K', what),
         r=_matrix(model.R, 9, 'R', what), p=_matrix(model.P, 12, 'P', what),
         binning_x=int(model.binning_x), binning_y=int(model.binning_y), roi=roi)
+
+
+def fill_set_camera_info_response(response, success: bool, status_message: str):
+    """The answer of a sensor_msgs/srv/SetCameraInfo call."""
+    response.success = bool(success)
+    response.status_message = str(status_message)
+    return response

@@ -17,7 +17,7 @@ from ar_tracking.camera.camera_info_url import resolve_camera_info_url
 from ar_tracking.camera.capture import ENCODINGS, SOURCE_KINDS, Capture, CaptureError, convert_frame, make_source
 from ar_tracking.camera.model import CameraModel, CameraModelError, load_camera_yaml, save_camera_yaml
 from ar_tracking.nodes.common import DiagnosedNode, declare, run_node
-from msg_adapters.camera_info import camera_info_to_model, model_to_camera_info
+from msg_adapters.camera_info import camera_info_to_model, model_to_camera_info, fill_set_camera_info_response
 from msg_adapters.errors import MessageError
 from msg_adapters.factory import rclpy_class
 from msg_adapters.image import array_to_compressed, array_to_image
@@ -170,13 +170,11 @@ class CameraCaptureNode(DiagnosedNode):
             save_camera_yaml(model, self.calibration_path)
         except (MessageError, CameraModelError, OSError) as exc:
             self.reject('set_camera_info', exc)
-            response.success, response.status_message = False, str(exc)
-            return response
+            return fill_set_camera_info_response(response, False, str(exc))
         self.calibration, self._stream_model = model, None
         self.counts['calibrations_set'] += 1
         self.get_logger().info(f'calibration written to {self.calibration_path}')
-        response.success, response.status_message = True, f'written to {self.calibration_path}'
-        return response
+        return fill_set_camera_info_response(response, True, f'written to {self.calibration_path}')
 
     def diagnostic_values(self) -> dict:
         s = self.capture.stats()
