@@ -164,3 +164,17 @@ def test_fit_rigid_is_exact_on_noise_free_points():
     R_est, t_est = fit_rigid(src, src @ R.T + t)
     np.testing.assert_allclose(R_est, R, atol=1e-12)
     np.testing.assert_allclose(t_est, t, atol=1e-12)
+
+
+def test_the_course_chain_gives_the_imu_in_the_camera():
+    """R_CI = R_CW R_WT R_TI, T_CI = R_CW (R_WT T_TI + T_WT) + T_CW, checked on a known rig."""
+    from ar_tracking.fusion.alignment import imu_camera_from_target
+    from ar_tracking.geometry import invert_transform, make_transform, matrix_from_rpy, transform_points
+    T_WC = make_transform(matrix_from_rpy(-1.7, 0.1, 0.4), [1.0, -2.0, 1.5])       # camera in the world
+    T_WT = make_transform(matrix_from_rpy(0.0, 0.2, -0.9), [0.3, 0.4, 0.0])        # target in the world
+    T_TI = make_transform(matrix_from_rpy(0.5, 0.0, 1.2), [0.02, -0.05, 0.1])      # IMU on the target
+    T_CI = imu_camera_from_target(invert_transform(T_WC), T_WT, T_TI)
+    p_imu = np.array([[0.1, 0.2, 0.3], [-1.0, 0.0, 2.0]])
+    # A point of the IMU frame seen from the camera, the long way round through the world.
+    expected = transform_points(invert_transform(T_WC), transform_points(T_WT, transform_points(T_TI, p_imu)))
+    np.testing.assert_allclose(transform_points(T_CI, p_imu), expected, atol=1e-12)

@@ -256,3 +256,17 @@ def align_imu_camera(R_world_camera, R_G_imu, step: int = 1, min_angle_deg: floa
     residual = np.linalg.norm(axes_i @ R_CI.T - axes_c, axis=1)
     R_WG = chordal_mean([R_WC[k] @ R_CI @ R_GI[k].T for k in range(len(R_WC))])
     return RotationAlignment(R_CI, R_WG.T, float(np.degrees(np.sqrt(np.mean(residual**2)))), len(axes_c))
+
+
+def imu_camera_from_target(T_CW: np.ndarray, T_WT: np.ndarray, T_TI: np.ndarray) -> np.ndarray:
+    """T_CI when the IMU's pose on a target is known (the course's chain), as a 4x4 pose of the IMU in the camera.
+
+    R_CI = R_CW R_WT R_TI;  T_WI = R_WT T_TI + T_WT;  T_CI = R_CW T_WI + T_CW: the composition
+    T_CW T_WT T_TI, with the camera's view of the world from vision and the target's world pose.
+    """
+    R_CI = T_CW[:3, :3] @ T_WT[:3, :3] @ T_TI[:3, :3]
+    t_WI = T_WT[:3, :3] @ T_TI[:3, 3] + T_WT[:3, 3]
+    t_CI = T_CW[:3, :3] @ t_WI + T_CW[:3, 3]
+    T_CI = np.eye(4)
+    T_CI[:3, :3], T_CI[:3, 3] = R_CI, t_CI
+    return T_CI
