@@ -54,32 +54,30 @@ def build_edge_graph(vertices, faces, crease_deg: float = 25.0) -> EdgeGraph:
     return EdgeGraph(vertices, faces, uniq, edge_faces, crease, normals, bool(two.all()))
 
 
-def visible_edges(graph: EdgeGraph, camera: CameraModel, T_camera_model: np.ndarray, depth=None):
-    """Sampled edges as (points_px (N, 2), visible (N,) bool) per drawn edge.
+def sample_edges(graph: EdgeGraph, camera: CameraModel, T_camera_model: np.ndarray):
+    """Every drawn edge sampled every SAMPLE_PX: (pixels (N, 2), visible (N,), edge index (N,)), or None.
 
-    ``depth`` is a z-buffer in ideal-pixel coordinates (e.g. with other objects composited);
-    by default the mesh's own. All edges are sampled and tested in one batch: a CAD model
-    has hundreds of feature edges, and a loop over them costs more than the z-buffer.
+    All edges are sampled and tested in one batch: a CAD model has hundreds of feature
+    edges, and a loop over them costs more than the z-buffer.
     """
     R, t = T_camera_model[:3, :3], T_camera_model[:3, 3]
     v_cam = graph.vertices @ R.T + t
     if np.any(v_cam[:, 2] <= 1e-3):
-        return []
+        return None
     focal, centre = np.array([camera.fx, camera.fy]), np.array([camera.cx, camera.cy])
     ideal = (v_cam[:, :2] / v_cam[:, 2:3]) * focal + centre
     centres = v_cam[graph.faces].mean(axis=1)
     front = np.einsum('ij,ij->i', graph.face_normals @ R.T, -centres) > 0
-    if depth is None:
-        # A closed surface is seen only through its front faces: half the triangles to draw.
-        depth, _ = rasterize(ideal, v_cam[:, 2], graph.faces, camera.width, camera.height,
-                             face_mask=front if graph.closed else None)
+    # A closed surface is seen only through its front faces: half the triangles to draw.
+    depth, _ = rasterize(ideal, v_cam[:, 2], graph.faces, camera.width, camera.height,
+                         face_mask=front if graph.closed else None)
     # An edge lies on the border of its own faces: compare with the nearest surface around it.
     nearest = cv2.erode(depth, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_REPLICATE)
     f0, f1 = graph.edge_faces[:, 0], graph.edge_faces[:, 1]
     silhouette = (f1 >= 0) & (front[f0] != front[np.maximum(f1, 0)])
     edges = graph.edges[graph.crease | silhouette]
     if len(edges) == 0:
-        return []
+        return None
     a, b = edges[:, 0], edges[:, 1]
     counts = np.clip(np.linalg.norm(ideal[a] - ideal[b], axis=1) / SAMPLE_PX, 2, 400).astype(int)
     owner = np.repeat(np.arange(len(edges)), counts)
@@ -92,29 +90,37 @@ def visible_edges(graph: EdgeGraph, camera: CameraModel, T_camera_model: np.ndar
     col = np.clip(np.round(uv_ideal[:, 0]).astype(int), 0, camera.width - 1)
     row = np.clip(np.round(uv_ideal[:, 1]).astype(int), 0, camera.height - 1)
     visible = ~inside | (pts[:, 2] <= nearest[row, col] * (1 + DEPTH_TOLERANCE) + 1e-4)
-    pixels = camera.project(pts)
-    bounds = np.append(starts, owner.size)
-    return [(pixels[bounds[k]:bounds[k + 1]], visible[bounds[k]:bounds[k + 1]]) for k in range(len(edges))]
+    return camera.project(pts), visible, owner
+
+
+def visible_edges(graph: EdgeGraph, camera: CameraModel, T_camera_model: np.ndarray):
+    """Sampled edges as (points_px (N, 2), visible (N,) bool) per drawn edge."""
+    sampled = sample_edges(graph, camera, T_camera_model)
+    if sampled is None:
+        return []
+    pixels, visible, owner = sampled
+    bounds = np.flatnonzero(np.diff(owner)) + 1
+    return list(zip(np.split(pixels, bounds), np.split(visible, bounds)))
 
 
 def draw_wireframe(image, graph: EdgeGraph, camera: CameraModel, T_camera_model, colour,
-                   hidden_colour=None, thickness=2, depth=None) -> None:
+                   hidden_colour=None, thickness=2) -> None:
     """Visible edges solid, hidden edges dashed (in ``hidden_colour``, default the same)."""
+    sampled = sample_edges(graph, camera, T_camera_model)
+    if sampled is None:
+        return
+    pixels, visible, owner = sampled
+    # Sample-to-sample steps within one edge; a step is drawn as its first sample is seen.
+    step = np.flatnonzero(owner[1:] == owner[:-1])
+    segments = np.stack([pixels[step], pixels[step + 1]], axis=1)
+    seen = visible[step]
+    # Dashes: two steps (4 px) drawn, two skipped, counted along each edge.
+    first_of_edge = np.searchsorted(owner, owner[step])
+    dash_on = ((step - first_of_edge) // 2) % 2 == 0
     hidden_colour = colour if hidden_colour is None else hidden_colour
-    solid, dashed = [], []
-    for points, visible in visible_edges(graph, camera, T_camera_model, depth):
-        # Split each edge into runs of equal visibility.
-        change = np.flatnonzero(np.diff(visible.astype(np.int8))) + 1
-        for run in np.split(np.arange(len(points)), change):
-            if run[-1] + 1 < len(points):
-                run = np.append(run, run[-1] + 1)     # close the gap to the next run
-            if len(run) >= 2:
-                (solid if visible[run[0]] else dashed).append(points[run])
-    # One polylines call for all solid runs; dashes as every other sample-to-sample step.
-    if solid:
-        cv2.polylines(image, [fixed_point(p) for p in solid], False, colour, thickness, cv2.LINE_AA, SHIFT)
-    steps = [p[k:k + 2] for p in dashed for k in range(0, len(p) - 1, 4)]
-    steps += [p[k + 1:k + 3] for p in dashed for k in range(0, len(p) - 2, 4)]
-    if steps:
-        cv2.polylines(image, [fixed_point(p) for p in steps], False, hidden_colour, max(thickness - 1, 1),
+    if seen.any():
+        cv2.polylines(image, list(fixed_point(segments[seen])), False, colour, thickness, cv2.LINE_AA, SHIFT)
+    dashed = ~seen & dash_on
+    if dashed.any():
+        cv2.polylines(image, list(fixed_point(segments[dashed])), False, hidden_colour, max(thickness - 1, 1),
                       cv2.LINE_AA, SHIFT)
