@@ -32,13 +32,19 @@ def scene_frames():
     return scenario, [(int(t), render_frame(scenario, int(t), rng)) for t in stamps]
 
 
-def bench_draw(scenario, frames) -> list:
-    from ar_tracking.meshes import load_mesh
+def cylinder_500():
+    """A closed 500-triangle model of the tool's size (a cylinder of 125 sections), where the tool is."""
+    import trimesh
+    body = trimesh.creation.cylinder(radius=0.02, height=0.12, sections=125)
+    return body.vertices, body.faces
+
+
+def bench_draw(scenario, frames, model) -> list:
+    """compose() per frame; ``model`` (vertices, faces) drawn as the tool's wireframe, or None."""
     from ar_tracking.overlay.compose import OverlayFrame, compose
     from ar_tracking.overlay.wireframe import build_edge_graph
     from ar_tracking.targets import TrackedTarget
-    tool = scenario.object('tool')
-    graph = build_edge_graph(tool.mesh.vertices, tool.mesh.faces)
+    models = {} if model is None else {'tool': (build_edge_graph(*model), np.eye(4))}
     times = []
     for t, image in frames:
         targets = [TrackedTarget('marker7', t, scenario.T_camera_object('marker7', t), size_m=0.1),
@@ -47,7 +53,7 @@ def bench_draw(scenario, frames) -> list:
         predicted = [TrackedTarget('marker7', t, scenario.T_camera_object('marker7', t), size_m=0.1,
                                    source='fused pose')]
         frame = OverlayFrame(image=image, camera=scenario.camera_model, targets=targets, predicted=predicted,
-                             models={'tool': (graph, np.eye(4))}, status=['fused camera ...', '15.0 fps'])
+                             models=models, status=['fused camera ...', '15.0 fps'])
         start = time.perf_counter()
         compose(frame)
         times.append((time.perf_counter() - start) * 1e3)
@@ -149,8 +155,11 @@ def stats(values) -> str:
 def main():
     claim_ros_domain()
     scenario, frames = scene_frames()
-    print(f'overlay draw (2 markers, 1 fused target, CAD tool 4876 triangles, hidden lines): '
-          f'{stats(bench_draw(scenario, frames))}   target <= 5 ms')
+    tool = scenario.object('tool').mesh
+    for label, model in (('no CAD model', None), ('a 500-triangle CAD model', cylinder_500()),
+                         (f'CAD tool, {len(tool.faces)} triangles', (tool.vertices, tool.faces))):
+        print(f'overlay draw, 2 markers + 1 fused-pose target + {label}: '
+              f'{stats(bench_draw(scenario, frames, model))}   target <= 5 ms')
     print(f'latency, marker_tracker + overlay in one process: {stats(bench_one_process(scenario, frames))}   '
           f'target p95 <= 30 ms')
     latencies, sent = bench_processes(scenario, frames)
