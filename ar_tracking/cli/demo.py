@@ -8,20 +8,15 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import yaml
 
 from ar_tracking.bag import open_bag
 from ar_tracking.cli.main import print_json
 from ar_tracking.demo import report
 from ar_tracking.demo.run import run_graph_over_bag
-from ar_tracking.errors import ArTrackingError
-from ar_tracking.evaluation.bag_trajectory import read_bag_trajectory
-from ar_tracking.evaluation.trajectory import Trajectory
+from ar_tracking.errors import ArTrackingError, read_yaml
 from ar_tracking.resources import data_path
-from ar_tracking.sim.bag_output import mocap_topic, scenario_from_bag
+from ar_tracking.sim.bag_output import scenario_from_bag
 from msg_adapters.image import compressed_to_bgr
-from msg_adapters.markers import marker_array_to_targets
-from msg_adapters.pose import odometry_to_state
 from msg_adapters.time import header_fields
 
 OUTPUTS = {'/overlay/image/compressed': 'sensor_msgs/msg/CompressedImage', '/fusion/odom': 'nav_msgs/msg/Odometry'}
@@ -36,28 +31,13 @@ def add_arguments(parser) -> None:
 
 def _load_config(args) -> dict:
     path = Path(args.config) if args.config else data_path('params/demo/demo.yaml')
-    config = yaml.safe_load(path.read_text())
+    config = read_yaml(path, what='demo configuration')
     for key in ('bag', 'graph', 'targets', 'inputs', 'target_topics'):
         if key not in config:
             raise ArTrackingError(f'{path}: missing key {key!r}')
     config['bag'] = Path(args.bag) if args.bag else path.parent / config['bag']
     config['graph'] = path.parent / config['graph']
     return config
-
-
-def _tracker_series(outputs, topic: str) -> dict:
-    """name -> (stamps, T_camera_model) from a tracker's MarkerArrays; the model frame where a mesh is attached."""
-    series = {}
-    for _, msg in outputs.get(topic, []):
-        for target in marker_array_to_targets(msg):
-            if target.T_camera_target is None or target.state == 'lost':
-                continue
-            T = target.T_camera_target @ target.extra.get('T_target_model', np.eye(4))
-            stamps, poses, scores = series.setdefault(target.name, ([], [], []))
-            stamps.append(target.stamp_ns)
-            poses.append(T)
-            scores.append(target.score)
-    return {name: Trajectory.from_matrices(s, p, scores=sc, name=name) for name, (s, p, sc) in series.items()}
 
 
 def run(args) -> int:
@@ -72,31 +52,13 @@ def run(args) -> int:
     result = run_graph_over_bag(config['graph'], config['bag'], outputs, topics=config['inputs'],
                                 header_stamp_of=lambda record: header_fields(record.message)[0])
 
-    truth_camera = read_bag_trajectory(config['bag'], mocap_topic('camera'))
+    judged = report.evaluate_run(config['bag'], scenario, result.tracker_trajectories(config['target_topics']),
+                                 result.odometry_trajectory('/fusion/odom'), config['targets'])
+    if judged.fused is None:
+        raise ArTrackingError('the fusion published no pose: nothing to judge the fused camera pose against')
+    trackers, fused_doc, fused_eval = judged.trackers, judged.fused, judged.fused_evaluation
+    outages_s = judged.outages_s
     frame_stamps = scenario.frame_times_ns()
-    outages_s = [(p.start_s, p.end_s) for p in scenario.patches if p.fraction >= 1.0]
-    in_outage = np.zeros(len(frame_stamps), bool)
-    for start_s, end_s in outages_s:
-        in_outage |= (frame_stamps * 1e-9 >= start_s) & (frame_stamps * 1e-9 < end_s)
-
-    trackers = []
-    series = {}
-    for topic in config['target_topics']:
-        series.update(_tracker_series(result.messages, topic))
-    for name, body in config['targets'].items():
-        in_view = np.array([_in_view(scenario, body, int(t)) for t in frame_stamps])
-        estimate = series.get(name, Trajectory([], np.zeros((0, 3)), np.zeros((0, 4)), name=name))
-        truth_body = read_bag_trajectory(config['bag'], mocap_topic(body))
-        trackers.append(report.evaluate_tracker(name, estimate, truth_camera, truth_body,
-                                                frame_stamps[in_view & ~in_outage]))
-
-    fused_states = [odometry_to_state(msg) for _, msg in result.messages.get('/fusion/odom', [])]
-    T_world_mocap = np.linalg.inv(scenario.mocap.T_mocap_world)
-    truth_world = Trajectory.from_matrices(truth_camera.stamps_ns, T_world_mocap @ truth_camera.matrices(),
-                                           name='camera in world')
-    fused = Trajectory.from_matrices([s.pose.stamp_ns for s in fused_states], [s.pose.T for s in fused_states],
-                                     name='fused')
-    fused_doc, fused_eval = report.evaluate_fused(fused, truth_world, outages_s)
 
     overlays = result.messages.get('/overlay/image/compressed', [])
     arrivals = [(header_fields(msg)[0], arrived) for arrived, msg in overlays]
@@ -132,14 +94,6 @@ def run(args) -> int:
         print(f'latency p50 {latency["p50"]:.1f} ms, p95 {latency["p95"]:.1f} ms; {frames} frames in '
               f'{document["wall_s"]:.0f} s; wrote {out}/overlay.mp4, contact_sheet.png, errors.png, report.md')
     return 0
-
-
-def _in_view(scenario, body: str, t_ns: int) -> bool:
-    p = scenario.T_camera_object(body, t_ns)[:3, 3]
-    if p[2] <= 0.05:
-        return False
-    u, v = scenario.camera_model.project(p[None])[0]
-    return 0 <= u < scenario.camera_model.width and 0 <= v < scenario.camera_model.height
 
 
 def _sheet_times(outages_s, duration_s):

@@ -1,6 +1,7 @@
 """The demo's report: tracker and fused errors against motion-capture truth, latency, pictures.
 
-Pure: takes trajectories and images, writes JSON, markdown, PNG and MP4.
+No ROS: takes trajectories, a simulated bag's scenario and its mocap, images; writes JSON,
+markdown, PNG and MP4. ``ar-tracking demo`` and ``ar-tracking scenarios`` both judge with it.
 """
 import json
 from dataclasses import dataclass
@@ -9,9 +10,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ar_tracking.evaluation.bag_trajectory import read_bag_trajectory
 from ar_tracking.evaluation.interpolate import relative_truth
 from ar_tracking.evaluation.metrics import evaluate
 from ar_tracking.evaluation.trajectory import Trajectory, TrajectoryError
+from ar_tracking.sim.bag_output import mocap_topic
 
 # Truth is interpolated between mocap samples at most this far apart.
 MOCAP_MAX_GAP_NS = 25_000_000
@@ -54,6 +57,54 @@ def evaluate_tracker(name: str, estimate: Trajectory, truth_camera: Trajectory, 
     relative = np.linalg.norm(result.translation_error, axis=1) / np.linalg.norm(truth_rel.positions, axis=1)
     return TrackerResult(name, result.ate['rmse'], result.rotation_deg['median'], float(np.median(relative) * 100),
                          fraction, tracked, len(visible), result)
+
+
+@dataclass
+class RunEvaluation:
+    trackers: list            # TrackerResult per configured target
+    fused: dict | None        # evaluate_fused's summary; None when the fusion published nothing
+    fused_evaluation: object
+    outages_s: list           # (start_s, end_s) of the scenario's total occlusions
+
+
+def full_outages_s(scenario) -> list:
+    """(start_s, end_s) of the scenario's occluders that hide every target completely."""
+    return [(p.start_s, p.end_s) for p in scenario.patches if p.fraction >= 1.0]
+
+
+def in_view(scenario, body: str, t_ns: int) -> bool:
+    """The body's origin is in front of the camera and projects inside the image."""
+    p = scenario.T_camera_object(body, t_ns)[:3, 3]
+    if p[2] <= 0.05:
+        return False
+    u, v = scenario.camera_model.project(p[None])[0]
+    return 0 <= u < scenario.camera_model.width and 0 <= v < scenario.camera_model.height
+
+
+def evaluate_run(bag_path, scenario, estimates: dict, fused: Trajectory, targets: dict) -> RunEvaluation:
+    """The trackers' ``estimates`` {name: T_camera_target Trajectory} and the ``fused`` T_world_camera
+    against the mocap truth of the simulated bag at ``bag_path``; ``targets`` maps tracker target
+    name -> scenario body. A target counts as visible on frames where it is in view and not in a
+    total occlusion."""
+    truth_camera = read_bag_trajectory(bag_path, mocap_topic('camera'))
+    frame_stamps = scenario.frame_times_ns()
+    outages_s = full_outages_s(scenario)
+    in_outage = np.zeros(len(frame_stamps), bool)
+    for start_s, end_s in outages_s:
+        in_outage |= (frame_stamps * 1e-9 >= start_s) & (frame_stamps * 1e-9 < end_s)
+    trackers = []
+    for name, body in targets.items():
+        visible = np.array([in_view(scenario, body, int(t)) for t in frame_stamps]) & ~in_outage
+        estimate = estimates.get(name, Trajectory([], np.zeros((0, 3)), np.zeros((0, 4)), name=name))
+        truth_body = read_bag_trajectory(bag_path, mocap_topic(body))
+        trackers.append(evaluate_tracker(name, estimate, truth_camera, truth_body, frame_stamps[visible]))
+    if len(fused) == 0:
+        return RunEvaluation(trackers, None, None, outages_s)
+    T_world_mocap = np.linalg.inv(scenario.mocap.T_mocap_world)
+    truth_world = Trajectory.from_matrices(truth_camera.stamps_ns, T_world_mocap @ truth_camera.matrices(),
+                                           name='camera in world')
+    fused_doc, fused_eval = evaluate_fused(fused, truth_world, outages_s)
+    return RunEvaluation(trackers, fused_doc, fused_eval, outages_s)
 
 
 def evaluate_fused(fused: Trajectory, truth_camera_world: Trajectory, outages_s) -> dict:
@@ -111,7 +162,7 @@ def write_video(path, frames, fps: float) -> int:
     return count
 
 
-def plot_errors(trackers: list, fused_eval, outages_s, path) -> None:
+def plot_errors(trackers: list, fused_eval, outages_s, path, title: str | None = None) -> None:
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
@@ -137,6 +188,8 @@ def plot_errors(trackers: list, fused_eval, outages_s, path) -> None:
     axes[1].set_yscale('log')
     axes[1].set_xlabel('time [s] (grey: every target occluded)')
     axes[0].legend(loc='upper left', fontsize=8)
+    if title:
+        axes[0].set_title(title)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
