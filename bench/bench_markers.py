@@ -11,7 +11,9 @@ solvePnPRefineLM: the same job through bare library calls. Figures are medians p
                     that message only for a subscriber;
   end_to_end_ms     wall time of publish -> node -> outputs taken (adds the DDS transport of a
                     300 kB image and the replay harness), pose topics only.
-Single-core figures: OpenCV is limited to one thread.
+Single-core figures: OpenCV is limited to one thread. The machine is shared: every figure is
+the smallest of ROUNDS medians, the rounds interleaving bare loop, core and node, so that a
+burst of load elsewhere does not land on one side of a ratio only.
 """
 import os
 import sys
@@ -39,6 +41,7 @@ from msg_adapters.camera_info import model_to_camera_info  # noqa: E402
 from msg_adapters.image import array_to_image  # noqa: E402
 
 FRAMES = 150
+ROUNDS = 3
 SIZE_M = 0.08
 CAMERA = CameraModel.from_intrinsics(640, 480, 600.0, 600.0, 319.5, 239.5)
 
@@ -135,10 +138,11 @@ def main() -> int:
         for count in (1, 20):
             frames = render(count)
             bare_loop(frames[:10])  # warm-up
-            bare_ms = bare_loop(frames)
-            core_ms = core_loop(frames)
-            node_ms, end_to_end_ms = node_run(frames, count, with_targets=False)
-            targets_ms, _ = node_run(frames, count, with_targets=True)
+            rounds = []
+            for _ in tqdm(range(ROUNDS), desc=f'rounds {count} marker(s)', file=sys.stderr, leave=False):
+                rounds.append((bare_loop(frames), core_loop(frames), *node_run(frames, count, with_targets=False),
+                               node_run(frames, count, with_targets=True)[0]))
+            bare_ms, core_ms, node_ms, end_to_end_ms, targets_ms = np.min(rounds, axis=0)
             print(f'{count:>7} {bare_ms:8.3f} {core_ms:8.3f} {node_ms:8.3f} {node_ms / bare_ms:6.2f} '
                   f'{targets_ms:15.3f} '
                   f'{targets_ms / bare_ms:6.2f} {end_to_end_ms:13.3f} {1e3 / node_ms:8.1f}')

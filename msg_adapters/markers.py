@@ -7,12 +7,15 @@ seen still says which frame it speaks for.
 Per target: a flat CUBE (size_m x size_m x 2 mm) at the target's pose in namespace
 ``<name>`` with id ``target_id``, coloured by tracking state, and a TEXT_VIEW_FACING
 label "<name> <score>" in namespace ``<name>/label``. A target without a pose deletes
-both markers. A target whose ``extra`` names a ``mesh_resource`` (a file:// URI, with
-``T_target_model`` and optionally ``mesh_scale``) also gets a MESH_RESOURCE marker in
+both markers (the DELETE cube keeps the colour of its state, searching or lost). A target
+whose ``extra`` names a ``mesh_resource`` (a file:// URI, with ``T_target_model`` and
+optionally ``mesh_scale``) also gets a MESH_RESOURCE marker in
 ``<name>/mesh`` at the model file's own frame, so RViz and the overlay show the CAD model.
 Reading back gives name, id, pose, size, score (3 decimals), state and those mesh extras;
 covariance and corners do not travel in a MarkerArray.
 """
+import math
+
 import numpy as np
 
 from ar_tracking.targets import TRACKING_STATES, TrackedTarget
@@ -39,34 +42,36 @@ def _marker(factory, header, ns, marker_id, marker_type, action, **fields):
 def targets_to_marker_array(targets: list[TrackedTarget], stamp_ns: int, frame_id: str, factory=RCLPY,
                             lifetime_ns: int = 0):
     """``lifetime_ns`` > 0 lets RViz drop markers of a tracker that stopped publishing."""
-    markers = [_marker(factory, make_header(stamp_ns, frame_id, factory), '', 0, CUBE, DELETEALL)]
+    # One header, one lifetime and one pose per target shared by its markers: a tracker writes
+    # this array every frame, and each message built costs microseconds in Python.
+    header = make_header(stamp_ns, frame_id, factory)
+    lifetime = ns_to_duration(lifetime_ns, factory)
+    markers = [_marker(factory, header, '', 0, CUBE, DELETEALL)]
     for target in targets:
-        header = make_header(stamp_ns, frame_id, factory)
         label_ns = target.name + LABEL_SUFFIX
         mesh_resource = target.extra.get('mesh_resource')
+        r, g, b, a = STATE_COLORS[target.state]
+        color = factory.new('std_msgs/msg/ColorRGBA', r=r, g=g, b=b, a=a)
         if target.T_camera_target is None:
-            markers += [_marker(factory, header, target.name, target.target_id, CUBE, DELETE),
+            # The colour keeps the state (searching / lost) of a target without a pose.
+            markers += [_marker(factory, header, target.name, target.target_id, CUBE, DELETE, color=color),
                         _marker(factory, header, label_ns, target.target_id, TEXT_VIEW_FACING, DELETE)]
             if mesh_resource:
                 markers.append(_marker(factory, header, target.name + MESH_SUFFIX, target.target_id,
                                        MESH_RESOURCE, DELETE))
             continue
         what = f'cannot write MarkerArray: target {target.name!r}'
-        if not (np.isfinite(target.size_m) and target.size_m >= 0):
+        if not (math.isfinite(target.size_m) and target.size_m >= 0):
             raise MessageError(f'{what}: size_m {target.size_m} is not a finite size')
         pose = matrix_to_pose_msg(target.T_camera_target, factory, what)
-        r, g, b, a = STATE_COLORS[target.state]
-        color = factory.new('std_msgs/msg/ColorRGBA', r=r, g=g, b=b, a=a)
-        lifetime = ns_to_duration(lifetime_ns, factory)
         size = float(target.size_m)
         markers.append(_marker(
             factory, header, target.name, target.target_id, CUBE, ADD, pose=pose, color=color, lifetime=lifetime,
             scale=factory.new('geometry_msgs/msg/Vector3', x=size, y=size, z=THICKNESS_M)))
         label_height = max(0.5 * size, MIN_LABEL_HEIGHT_M)
         markers.append(_marker(
-            factory, header, label_ns, target.target_id, TEXT_VIEW_FACING, ADD,
-            pose=matrix_to_pose_msg(target.T_camera_target, factory, what), color=color, lifetime=lifetime,
-            scale=factory.new('geometry_msgs/msg/Vector3', x=0.0, y=0.0, z=label_height),
+            factory, header, label_ns, target.target_id, TEXT_VIEW_FACING, ADD, pose=pose, color=color,
+            lifetime=lifetime, scale=factory.new('geometry_msgs/msg/Vector3', x=0.0, y=0.0, z=label_height),
             text=f'{target.name} {target.score:.3f}'))
         if mesh_resource:
             T_target_model = np.asarray(target.extra.get('T_target_model', np.eye(4)), dtype=float)
@@ -85,8 +90,10 @@ def marker_array_stamp_ns(msg) -> int | None:
     return stamp_to_ns(msg.markers[0].header.stamp) if len(msg.markers) else None
 
 
-def _state_of(color) -> str:
+def _state_of(color, default: str = 'tracking') -> str:
     rgba = np.array([color.r, color.g, color.b, color.a], dtype=float)
+    if not rgba.any():
+        return default  # no colour: a writer that did not say
     return min(TRACKING_STATES, key=lambda s: float(np.sum((rgba - STATE_COLORS[s]) ** 2)))
 
 
@@ -114,7 +121,7 @@ def marker_array_to_targets(msg) -> list[TrackedTarget]:
         stamp_ns = stamp_to_ns(m.header.stamp)
         if int(m.action) == DELETE:
             targets.append(TrackedTarget(name=name, stamp_ns=stamp_ns, T_camera_target=None, target_id=target_id,
-                                         state='lost', score=0.0))
+                                         state=_state_of(m.color, 'lost'), score=0.0))
             continue
         T = pose_msg_to_matrix(m.pose, f'MarkerArray: marker {name!r} id {target_id}')
         extra = {}

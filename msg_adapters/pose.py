@@ -4,6 +4,7 @@ A pose message in frame ``frame_id`` gives ``T_frame_child`` (the child's pose i
 frame). Covariances are 6x6 in ROS order (x, y, z, rot_x, rot_y, rot_z); an all-zero
 covariance in a message means "unknown" and reads as None (None writes as zeros).
 """
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -72,19 +73,32 @@ def _read_covariance(values, what: str, field: str) -> np.ndarray | None:
 def _write_covariance(cov, what: str) -> np.ndarray:
     if cov is None:
         return np.zeros(36)
-    cov = np.asarray(cov, dtype=float)
+    cov = np.array(cov, dtype=float)  # a copy: the message must not share the caller's array
     if cov.size != 36 or not np.all(np.isfinite(cov)):
         raise MessageError(f'{what}: covariance needs 6x6 finite values, got shape {cov.shape}')
     return cov.reshape(-1)
 
 
 def _check_transform(T, what: str) -> np.ndarray:
+    """T as a float 4x4 if it is rigid, else MessageError.
+
+    Every pose a tracker publishes passes here, so the check is written out on Python floats
+    (R^T R against I, det R > 0, last row 0 0 0 1): numpy's per-call cost made it the
+    most expensive part of writing a pose.
+    """
     T = np.asarray(T, dtype=float)
-    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+    if T.shape != (4, 4):
         raise MessageError(f'{what}: T needs a finite 4x4 matrix, got shape {T.shape}')
-    R = T[:3, :3]
-    if (np.abs(R.T @ R - np.eye(3)).max() > ROTATION_TOLERANCE or np.linalg.det(R) <= 0
-            or not np.allclose(T[3], [0, 0, 0, 1])):
+    (a, b, c, x), (d, e, f, y), (g, h, i, z), last = T.tolist()
+    if not math.isfinite(a + b + c + d + e + f + g + h + i + x + y + z + sum(last)):
+        raise MessageError(f'{what}: T needs a finite 4x4 matrix, got NaN or Inf')
+    # Columns of R: (a, d, g), (b, e, h), (c, f, i).
+    gram_error = max(abs(a * a + d * d + g * g - 1.0), abs(b * b + e * e + h * h - 1.0),
+                     abs(c * c + f * f + i * i - 1.0), abs(a * b + d * e + g * h), abs(a * c + d * f + g * i),
+                     abs(b * c + e * f + h * i))
+    det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+    if (gram_error > ROTATION_TOLERANCE or det <= 0
+            or max(abs(last[0]), abs(last[1]), abs(last[2]), abs(last[3] - 1.0)) > ROTATION_TOLERANCE):
         raise MessageError(f'{what}: T is not a rigid transform (rotation not orthonormal or last row not 0 0 0 1)')
     return T
 
@@ -96,13 +110,24 @@ def pose_msg_to_matrix(pose, what: str = 'Pose') -> np.ndarray:
                           _vector(pose.position, what, 'position'))
 
 
+def set_pose_msg(pose, T, what: str = 'cannot write Pose'):
+    """Write 4x4 T into an existing geometry_msgs/Pose (quaternion with w >= 0), field by field.
+
+    Field by field on the message's own sub-messages: an rclpy constructor given a nested
+    message builds its default first and throws it away (four Quaternions per
+    PoseWithCovarianceStamped), which made writing a pose cost three times as much.
+    """
+    T = _check_transform(T, what)
+    qx, qy, qz, qw = matrix_to_quat_xyzw(T[:3, :3]).tolist()
+    position, orientation = pose.position, pose.orientation
+    position.x, position.y, position.z = T[0, 3].item(), T[1, 3].item(), T[2, 3].item()
+    orientation.x, orientation.y, orientation.z, orientation.w = qx, qy, qz, qw
+    return pose
+
+
 def matrix_to_pose_msg(T, factory=RCLPY, what: str = 'cannot write Pose'):
     """4x4 -> geometry_msgs/Pose (quaternion with w >= 0)."""
-    T = _check_transform(T, what)
-    x, y, z, w = matrix_to_quat_xyzw(T[:3, :3])
-    return factory.new('geometry_msgs/msg/Pose',
-                       position=factory.new('geometry_msgs/msg/Point', x=T[0, 3], y=T[1, 3], z=T[2, 3]),
-                       orientation=factory.new('geometry_msgs/msg/Quaternion', x=x, y=y, z=z, w=w))
+    return set_pose_msg(factory.new('geometry_msgs/msg/Pose'), T, what)
 
 
 @reads('geometry_msgs/msg/PoseStamped')
@@ -112,8 +137,10 @@ def pose_stamped_to_pose(msg) -> StampedPose:
 
 
 def pose_to_pose_stamped(pose: StampedPose, factory=RCLPY):
-    return factory.new('geometry_msgs/msg/PoseStamped', header=make_header(pose.stamp_ns, pose.frame_id, factory),
-                       pose=matrix_to_pose_msg(pose.T, factory, 'cannot write PoseStamped'))
+    msg = factory.new('geometry_msgs/msg/PoseStamped')
+    msg.header = make_header(pose.stamp_ns, pose.frame_id, factory)
+    set_pose_msg(msg.pose, pose.T, 'cannot write PoseStamped')
+    return msg
 
 
 @reads('geometry_msgs/msg/PoseWithCovarianceStamped')
@@ -126,10 +153,11 @@ def pose_with_covariance_to_pose(msg) -> StampedPose:
 
 def pose_to_pose_with_covariance(pose: StampedPose, factory=RCLPY):
     what = 'cannot write PoseWithCovarianceStamped'
-    inner = factory.new('geometry_msgs/msg/PoseWithCovariance', pose=matrix_to_pose_msg(pose.T, factory, what),
-                        covariance=_write_covariance(pose.covariance, what))
-    return factory.new('geometry_msgs/msg/PoseWithCovarianceStamped',
-                       header=make_header(pose.stamp_ns, pose.frame_id, factory), pose=inner)
+    msg = factory.new('geometry_msgs/msg/PoseWithCovarianceStamped')
+    msg.header = make_header(pose.stamp_ns, pose.frame_id, factory)
+    set_pose_msg(msg.pose.pose, pose.T, what)
+    msg.pose.covariance = _write_covariance(pose.covariance, what)
+    return msg
 
 
 @reads('nav_msgs/msg/Odometry')

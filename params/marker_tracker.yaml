@@ -16,6 +16,9 @@ marker_tracker:
     continuity_timeout_s: 0.5
     corner_sigma_px: 0.2
     pool_corner_noise: false
+    corner_shrink_offset_px: 0.0   # subpix inward pull = offset + inverse / side_px, undone before the pose;
+    corner_shrink_inverse_px2: 0.0 #   fit per camera (CornerShrink.fit); simulator: 0.058, 7.7, 0.068
+    corner_shrink_sigma_px: 0.0
     flow_max_frames: 3
     sync_slop_ms: 0.0
     sync_max_wait_ms: 200.0

@@ -5,15 +5,15 @@ import numpy as np
 import pytest
 
 from ar_tracking.camera.model import CameraModel
-from ar_tracking.geometry.transforms import compose, make_transform, matrix_from_rpy, rotation_angle_deg
+from ar_tracking.geometry.transforms import make_transform, matrix_from_rpy, rotation_angle_deg, rpy_from_matrix
 from ar_tracking.markers import MarkerConfigError
 from ar_tracking.markers.dictionaries import get_dictionary
 from ar_tracking.markers.maps import TargetsConfig, load_targets_yaml, map_from_poses
-from ar_tracking.markers.synthetic import PlacedMarker, SyntheticCamera
 from ar_tracking.markers.tracker import MarkerTracker, TrackerConfig
+from ar_tracking.sim import Scenario, render_frame
 
-EXAMPLE = Path(__file__).resolve().parents[1] / 'params' / 'markers' / 'example_map.yaml'
-CAMERA = CameraModel.from_intrinsics(640, 480, 600.0, 600.0, 319.5, 239.5, D=(-0.05, 0.01, 0, 0, 0))
+REPO = Path(__file__).resolve().parents[1]
+EXAMPLE = REPO / 'params' / 'markers' / 'example_map.yaml'
 DICTIONARY = get_dictionary('DICT_4X4_50')
 
 
@@ -28,16 +28,37 @@ def site_map(rows=4, cols=5, size_m=0.08, pitch_m=0.2):
     return map_from_poses('site', entries), entries
 
 
-def render_map(synthetic, T_camera_site, entries, rng, skip=(), moved=None):
-    markers = []
+def site_scenario(entries, hidden, moved):
+    """The site map in the simulator, viewed from 1.6-2.1 m: ``hidden`` markers are not there
+    (occluded), ``moved`` is knocked 5 cm along its x off its surveyed place."""
+    lines = []
     for marker_id, size_m, T_site_marker in entries:
-        if marker_id in skip:
+        if marker_id in hidden:
             continue
-        T = compose(T_camera_site, T_site_marker)
-        if marker_id == moved:
-            T = compose(T, make_transform(np.eye(3), [0.05, 0.0, 0.0]))  # knocked 5 cm off its surveyed place
-        markers.append(PlacedMarker(marker_id, size_m, T))
-    return synthetic.render(DICTIONARY, markers, noise_sigma=2.0, rng=rng)
+        position = T_site_marker[:3, 3] + (T_site_marker[:3, 0] * 0.05 if marker_id == moved else 0.0)
+        rpy_deg = np.degrees(rpy_from_matrix(T_site_marker[:3, :3]))
+        lines.append(f'      - {{id: {marker_id}, size_m: {size_m}, position: {position.tolist()}, '
+                     f'rpy_deg: {rpy_deg.tolist()}}}')
+    markers = '\n'.join(lines)
+    return Scenario.from_text(f'''
+name: site_map
+duration_s: 2
+seed: 4
+camera:
+  info: bags/cameras/sim_640x480.yaml
+  rate_hz: 3
+  noise: {{gaussian_sigma: 0.006, shot_full_well: 4000}}
+  trajectory:
+    waypoints:
+      - {{t_s: 0, position: [0.3, -0.2, 1.6], look_at: [0, 0, 0], up: [0.2, 1, 0]}}
+      - {{t_s: 2, position: [-0.4, 0.3, 2.0], look_at: [0.05, 0, 0], up: [-0.2, 1, 0]}}
+objects:
+  - name: site
+    type: marker_map
+    dictionary: DICT_4X4_50
+    markers:
+{markers}
+''', base_dir=REPO)
 
 
 def test_example_yaml_loads():
@@ -69,34 +90,31 @@ def test_tilted_neighbours_do_not_count_as_overlap():
     site_map()  # tilted markers 0.2 m apart: valid
 
 
-@pytest.fixture(scope='module')
-def synthetic():
-    return SyntheticCamera(CAMERA, supersample=2)
-
-
-def test_map_survives_30_percent_occlusion_and_rejects_a_moved_marker(synthetic):
+def test_map_survives_30_percent_occlusion_and_rejects_a_moved_marker():
+    """Simulator frames (scenario truth): 6 of 20 markers hidden, one off its surveyed place."""
     marker_map, entries = site_map()
+    rng = np.random.default_rng(4)
+    hidden = {int(i) for i in rng.choice(20, size=6, replace=False)}  # 30 % of the markers
+    moved = next(i for i in range(20) if i not in hidden)
+    sim = site_scenario(entries, hidden, moved)
     tracker = MarkerTracker(TrackerConfig(dictionary='DICT_4X4_50', flow_max_frames=0),
                             TargetsConfig(maps=[marker_map]))
-    rng = np.random.default_rng(4)
-    worst_pct = 0.0
-    for k in range(6):
-        T = make_transform(matrix_from_rpy(np.pi + 0.2 * np.sin(k), 0.25 * np.cos(k), 0.1 * k),
-                           [0.03 * k, -0.02, 1.6 + 0.1 * k])
-        hidden = rng.choice(20, size=6, replace=False)  # 30 % of the markers
-        moved = int(next(i for i in range(20) if i not in hidden))
-        image = render_map(synthetic, T, entries, rng, skip=hidden, moved=moved)
-        result = tracker.process(image, CAMERA, k * 33_000_000)
+    worst_pct, frames = 0.0, 0
+    for t_ns in sim.frame_times_ns():
+        T = sim.T_camera_object('site', int(t_ns))
+        result = tracker.process(render_frame(sim, int(t_ns), rng), sim.camera_model, int(t_ns))
         (target,) = result.targets
         assert target.name == 'site' and len(target.extra['marker_ids']) >= 12
         assert result.outlier_ids == {'site': [moved]}
         worst_pct = max(worst_pct, 100 * np.linalg.norm(target.T_camera_target[:3, 3] - T[:3, 3]) / T[2, 3])
         assert rotation_angle_deg(target.T_camera_target[:3, :3].T @ T[:3, :3]) < 0.5
-    print(f'map with 30 % occluded and one moved marker: worst position error {worst_pct:.3f} % of distance')
-    assert worst_pct <= 1.0
+        frames += 1
+    print(f'map with 30 % occluded and one moved marker, {frames} frames: worst position error {worst_pct:.3f} % '
+          f'of distance')
+    assert frames == 6 and worst_pct <= 1.0
 
 
-def test_grid_and_charuco_boards_track(synthetic, tmp_path):
+def test_grid_and_charuco_boards_track(tmp_path):
     import cv2
     path = tmp_path / 'boards.yaml'
     path.write_text('maps:\n  - {name: charuco, charuco_board: {squares_x: 5, squares_y: 4, square_m: 0.04, '

@@ -1,9 +1,9 @@
 """Pose math and covariance against the exact truth of rendered sequences.
 
-Frames come from ``ar_tracking.markers.synthetic`` (a projective warp of the printed marker
-through the CameraModel, distortion included), 640x480, with pixel noise: corners exact by
-construction, which the covariance test needs (the simulator's frames, used in
-test_markers_tracker.py, bias corners of small markers by up to 0.25 px).
+The subpix shrink model is fitted and checked on the simulator's frames (``ar_tracking.sim``,
+scenario truth). The covariance test that meets the issue's NEES bound still runs on
+``ar_tracking.markers.synthetic`` frames (a projective warp of the printed marker through
+the CameraModel, corners exact by construction): on the simulator's it does not yet.
 """
 import numpy as np
 import pytest
@@ -11,9 +11,11 @@ from scipy.stats import chi2
 
 from ar_tracking.camera.model import CameraModel
 from ar_tracking.geometry.transforms import make_transform, matrix_from_rpy, matrix_to_rotvec, rotvec_to_matrix
-from ar_tracking.markers.pose import project, refine_pose, reprojection_jacobian, square_corners
+from ar_tracking.markers.pose import CornerShrink, project, refine_pose, reprojection_jacobian, square_corners
 from ar_tracking.markers.synthetic import PlacedMarker, SyntheticCamera
 from ar_tracking.markers.tracker import MarkerTracker, TrackerConfig
+from ar_tracking.sim import render_frame
+from test_markers_tracker import scenario
 
 CAMERA = CameraModel.from_intrinsics(640, 480, 600.0, 600.0, 319.5, 239.5, D=(-0.1, 0.02, 0, 0, 0))
 PINHOLE = CameraModel.from_intrinsics(640, 480, 600.0, 600.0, 319.5, 239.5)
@@ -49,6 +51,84 @@ def test_rectified_images_use_p(synthetic):
         for target in tracker.process(rectified, CAMERA, k * 33_000_000).targets:
             errors_pct.append(100 * np.linalg.norm(target.T_camera_target[:3, 3] - T[:3, 3]) / T[2, 3])
     assert len(errors_pct) >= 7 and np.median(errors_pct) <= 0.5
+
+
+# Calibration and test sequences: different paths, seeds and noise draws, both 0.3-3 m.
+CALIBRATION_PATH = '''
+      - {t_s: 0, position: [0.9, -0.5, 2.9], look_at: [0, 0, 0], up: [0.6, 1, 0]}
+      - {t_s: 2, position: [-0.6, 0.4, 1.5], look_at: [0, 0, 0], up: [-0.4, 1, 0]}
+      - {t_s: 4, position: [0.3, 0.3, 0.3], look_at: [0.02, 0, 0], up: [1, 0.5, 0]}'''
+TEST_PATH = '''
+      - {t_s: 0, position: [-1.0, 0.7, 2.7], look_at: [0, 0, 0], up: [0, 1, 0]}
+      - {t_s: 2, position: [0.7, -0.3, 1.4], look_at: [0.03, 0, 0], up: [0.3, 1, 0]}
+      - {t_s: 4, position: [-0.25, -0.2, 0.32], look_at: [0, 0, 0], up: [0, 1, 0]}'''
+
+
+def simulated(path, seed):
+    """(image, camera, truth T_camera_marker, truth corners) of a 0.15 m marker along a path."""
+    sim = scenario('sim_640x480.yaml', path, 'dictionary: DICT_4X4_50, id: 3, size_m: 0.15', 10, 4, 0.006, seed=seed)
+    rng = np.random.default_rng(seed)
+    for t_ns in sim.frame_times_ns():
+        corners = sim.marker_corners_px(int(t_ns)).get(('m', 3))
+        if corners is not None:
+            yield int(t_ns), render_frame(sim, int(t_ns), rng), sim.camera_model, sim.T_camera_object('m', int(t_ns)), \
+                corners
+
+
+def independent_sigma_px(detected, truth, shrink: CornerShrink) -> float:
+    """RMS corner error (px per coordinate) left after the shrink model and its common radial part."""
+    left = []
+    for found, true in zip(detected, truth):
+        error = shrink.correct(found)[0] - true
+        if shrink.active:
+            directions, _ = CornerShrink.geometry(true)
+            error = error - np.mean(np.sum(error * directions, axis=1)) * directions
+        left.append(error)
+    return float(np.sqrt(np.mean(np.square(left))))
+
+
+def test_shrink_model_on_simulator_frames():
+    """The subpix shrink, fitted on a calibration sequence, undone on another sequence.
+
+    Both sequences run 0.3-3 m with the marker turned in the image. Asserted: the corrected
+    poses are at least twice as accurate (0.11 % instead of 0.70 % of the distance, median).
+    Printed, not asserted: the covariance consistency on these frames (NEES inside the 95 %
+    bounds for 50 % of frames with the model, 80 % with the plain sigma that the uncorrected
+    bias inflates): the simulator's residual corner errors depend on the marker's size in
+    the image (0.37 px at 26 px, 0.08 px at 80 px, again 0.1 px past 120 px), which one sigma
+    cannot describe; the issue's >= 90 % holds on ``ar_tracking.markers.synthetic`` frames
+    (test below), not yet on the simulator's.
+    """
+    probe = MarkerTracker(TrackerConfig(dictionary='DICT_4X4_50', default_size_m=0.15))
+    detected, truth = [], []
+    for _, image, camera, _, corners in simulated(CALIBRATION_PATH, 1):
+        _, found = probe.detect(image, probe.pinhole_for(camera))
+        if found:
+            detected.append(found[0].corners_px)
+            truth.append(corners)
+    fitted = CornerShrink.fit(detected, truth)
+    low, high = chi2.ppf([0.025, 0.975], 6)
+    figures = {}
+    for name, shrink in (('model', fitted), ('plain', CornerShrink())):
+        tracker = MarkerTracker(TrackerConfig(
+            dictionary='DICT_4X4_50', default_size_m=0.15,
+            corner_sigma_px=independent_sigma_px(detected, truth, shrink), corner_shrink_offset_px=shrink.offset_px,
+            corner_shrink_inverse_px2=shrink.inverse_px2, corner_shrink_sigma_px=shrink.sigma_px))
+        nees, position_pct, distances = [], [], []
+        for t_ns, image, camera, T, _ in simulated(TEST_PATH, 7):
+            distances.append(T[2, 3])
+            for target in tracker.process(image, camera, t_ns).targets:
+                e = errors(target.T_camera_target, T)
+                nees.append(e @ np.linalg.solve(target.covariance, e))
+                position_pct.append(100 * np.linalg.norm(e[:3]) / np.linalg.norm(T[:3, 3]))
+        assert min(distances) < 0.5 and max(distances) > 2.9
+        assert len(nees) >= 0.9 * len(distances)
+        nees = np.array(nees)
+        figures[name] = (float(np.median(position_pct)), float(np.mean((nees > low) & (nees < high))))
+    print(f'{len(detected)} calibration frames: shrink {fitted.offset_px:.3f} + {fitted.inverse_px2:.2f} / side px, '
+          f'residual {fitted.sigma_px:.3f} px; test sequence, median position error and NEES inside '
+          f'[{low:.2f}, {high:.2f}]: ' + ', '.join(f'{k} {p:.3f} % / {100 * n:.1f} %' for k, (p, n) in figures.items()))
+    assert figures['model'][0] <= 0.5 * figures['plain'][0]
 
 
 def test_nees_inside_chi_square_bounds():
@@ -101,7 +181,7 @@ def test_refinement_recovers_the_pose_from_a_perturbed_start():
     pixels = project(T, square_corners(0.1), PINHOLE.K)
     start = apply_increment(T, np.array([0.01, -0.01, 0.02, 0.03, -0.02, 0.05]))
     refined, residuals, _ = refine_pose(start, square_corners(0.1), pixels, PINHOLE.K, iterations=50,
-                                        tolerance=1e-14)
+                                        tolerance_px=1e-12)
     assert np.abs(residuals).max() < 1e-6
     np.testing.assert_allclose(refined, T, atol=1e-8)
 
@@ -131,3 +211,21 @@ def test_ippe_branches_follow_the_evidence_not_the_frame():
     far = [PoseSolution(make_transform(matrix_from_rpy(0.5, 1.0, 2.0), [0, 0, 1]), 0.01),
            PoseSolution(make_transform(matrix_from_rpy(0.9, 1.3, 2.0), [0, 0, 1]), 0.5)]
     assert branches.choose(far, sigma_px=0.1)[0] is far[0]
+
+
+def test_corner_shrink_fit_recovers_a_known_pull():
+    rng = np.random.default_rng(3)
+    known = CornerShrink(0.06, 8.0, 0.03)
+    detected, truth = [], []
+    for side_px in rng.uniform(15, 150, 200):
+        true = square_corners(side_px)[:, :2] @ rotvec_to_matrix([0, 0, rng.uniform(0, 6)])[:2, :2].T + [320, 240]
+        directions, _ = CornerShrink.geometry(true)
+        pull = known.bias_px(side_px) + rng.normal(0, known.sigma_px)
+        detected.append(true - pull * directions)
+        truth.append(true)
+    fitted = CornerShrink.fit(detected, truth)
+    assert fitted.offset_px == pytest.approx(0.06, abs=0.01) and fitted.inverse_px2 == pytest.approx(8.0, rel=0.05)
+    assert fitted.sigma_px == pytest.approx(0.03, rel=0.2)
+    corrected, covariance = fitted.correct(detected[0])
+    np.testing.assert_allclose(corrected, truth[0], atol=4 * known.sigma_px)
+    assert np.linalg.matrix_rank(covariance) == 1  # one radial error common to the four corners

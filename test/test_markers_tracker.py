@@ -108,3 +108,18 @@ def test_bad_input_and_config():
                 dict(dictionary='DICT_5X5_51'), dict(backend='apriltag')]:
         with pytest.raises(MarkerConfigError):
             MarkerTracker(TrackerConfig(**bad))
+
+
+def test_every_configured_target_every_frame_with_its_state():
+    """targets + unseen is the complete set: searching before first sight, lost after."""
+    sim = scenario('sim_640x480.yaml', SWEEP, 'dictionary: DICT_4X4_50, id: 7, size_m: 0.2', 5, 1, 0.0)
+    tracker = MarkerTracker(TrackerConfig(dictionary='DICT_4X4_50', default_size_m=0.2, marker_ids=(7, 9),
+                                          flow_max_frames=0))
+    image = render_frame(sim, 0, None)
+    states = []
+    for k, frame in enumerate([np.full_like(image, 128), image, np.full_like(image, 128)]):
+        result = tracker.process(frame, sim.camera_model, k * 100_000_000)
+        states.append({t.name: (t.state, t.T_camera_target is None) for t in result.all_targets})
+    assert states == [{'marker_7': ('searching', True), 'marker_9': ('searching', True)},
+                      {'marker_7': ('tracking', False), 'marker_9': ('searching', True)},
+                      {'marker_7': ('lost', True), 'marker_9': ('searching', True)}]

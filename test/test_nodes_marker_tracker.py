@@ -52,7 +52,7 @@ def test_poses_match_truth_and_tools(ros_context, synthetic, tmp_path):
     (tmp_path / 'tools.yaml').write_text(
         'pairs:\n  - {name: ruler, from: marker_1, to: marker_2}\n'
         'tools:\n  - {name: pointer, target: marker_2, hold_frames: 0}\n')
-    node = make_node(targets_file=str(tmp_path / 'tools.yaml'), publish_debug_image=True)
+    node = make_node(targets_file=str(tmp_path / 'tools.yaml'), publish_debug_image=True, marker_ids='1,2,5')
     outputs = {'/markers/marker_1/pose': 'geometry_msgs/msg/PoseWithCovarianceStamped',
                '/markers/marker_2/pose': 'geometry_msgs/msg/PoseWithCovarianceStamped',
                '/markers/targets': 'visualization_msgs/msg/MarkerArray',
@@ -89,8 +89,15 @@ def test_poses_match_truth_and_tools(ros_context, synthetic, tmp_path):
     truth_rel = invert_transform(sequence[0][2][1]) @ sequence[0][2][2]
     assert np.linalg.norm(T_rel[:3, 3] - truth_rel[:3, 3]) < 0.01
     assert [m.data for m in out['/markers/tools/pointer/active']] == [True] * len(sequence) + [False]
-    shown = {t.name: t for t in marker_array_to_targets(out['/markers/targets'][0])}
-    assert sorted(shown) == ['marker_1', 'marker_2'] and shown['marker_2'].target_id == 2
+    # One complete MarkerArray per frame: every configured target, with its state.
+    arrays = out['/markers/targets']
+    assert len(arrays) == len(sequence) + 1
+    states = [{t.name: (t.state, t.T_camera_target is None) for t in marker_array_to_targets(a)} for a in arrays]
+    assert states[0] == {'marker_1': ('tracking', False), 'marker_2': ('tracking', False),
+                         'marker_5': ('searching', True)}
+    assert states[-1] == {'marker_1': ('tracking', False), 'marker_2': ('lost', True), 'marker_5': ('searching', True)}
+    shown = {t.name: t for t in marker_array_to_targets(arrays[0])}
+    assert shown['marker_2'].target_id == 2
     assert shown['marker_1'].size_m == pytest.approx(0.1)
     assert np.linalg.norm(shown['marker_1'].T_camera_target[:3, 3] - sequence[0][2][1][:3, 3]) < 0.01
     debug = out['/markers/debug_image'][0]

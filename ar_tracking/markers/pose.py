@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 
 from ar_tracking.camera.model import CameraModel
-from ar_tracking.geometry.transforms import make_transform
+from ar_tracking.geometry.transforms import make_transform, rotvec_to_matrix
 
 
 def square_corners(size_m: float) -> np.ndarray:
@@ -98,35 +98,83 @@ def reprojection_jacobian(T_camera_target: np.ndarray, points: np.ndarray, K: np
     return _batch_jacobian(rotated[None], (rotated + T_camera_target[:3, 3])[None], K)[0]
 
 
-def refine_poses(T: np.ndarray, points: np.ndarray, pixels: np.ndarray, K: np.ndarray, iterations: int = 10,
-                 tolerance: float = 1e-8):
-    """Levenberg-Marquardt on the reprojection error of M poses, each from its closed-form start.
+def _residuals(T: np.ndarray, points: np.ndarray, pixels: np.ndarray, K: np.ndarray):
+    """(rotated (M, N, 3), camera points (M, N, 3), residuals (M, N, 2)) of M poses."""
+    rotated = points @ T[:, :3, :3].transpose(0, 2, 1)
+    pc = rotated + T[:, None, :3, 3]
+    residuals = pc[..., :2] / pc[..., 2:3] * np.array([K[0, 0], K[1, 1]]) + np.array([K[0, 2], K[1, 2]]) - pixels
+    return rotated, pc, residuals
 
-    T (M, 4, 4), points (M, N, 3), pixels (M, N, 2). OpenCV's LM (C++) per pose, then the
-    residuals and Jacobians of all poses at once: a Python LM cost six times more for one
-    marker. A refinement that would put a point behind the camera keeps the start.
-    Returns (T, residuals (M, N, 2), J (M, 2N, 6)).
+
+# Below this many poses OpenCV's LM (C++, ~80 us per pose) beats the vectorised Gauss-Newton
+# (~240 us for one pose, ~900 us for twenty: numpy's per-call cost does not grow with M).
+VECTORISED_FROM_POSES = 3
+
+
+def refine_poses(T: np.ndarray, points: np.ndarray, pixels: np.ndarray, K: np.ndarray, iterations: int = 10,
+                 tolerance_px: float = 1e-3):
+    """Minimise the reprojection error of M poses, each from its closed-form start.
+
+    T (M, 4, 4), points (M, N, 3), pixels (M, N, 2). Returns (T, residuals (M, N, 2),
+    J (M, 2N, 6)) at the result: the covariance needs them. Few poses go one by one through
+    OpenCV's LM (solvePnPRefineLM); many go through ``_gauss_newton`` all at once. A pose stops
+    when its step moves its corners by less than ``tolerance_px`` (1e-3 px is under 1 % of
+    its standard deviation at 0.2 px corner noise).
     """
-    criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, iterations, tolerance)
+    if len(T) >= VECTORISED_FROM_POSES:
+        return _gauss_newton(np.array(T, dtype=float), points, pixels, K, iterations, tolerance_px)
+    # OpenCV's EPS criterion is on the parameter step: the tolerance over the pixel scale.
+    criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, iterations, tolerance_px / K[0, 0])
     out = np.array(T, dtype=float)
     for k in range(len(out)):
         rvec = cv2.Rodrigues(out[k, :3, :3])[0]
         tvec = out[k, :3, 3].reshape(3, 1).copy()
         rvec, tvec = cv2.solvePnPRefineLM(points[k], pixels[k], K, None, rvec, tvec, criteria=criteria)
         R = cv2.Rodrigues(rvec)[0]
-        if np.all(points[k] @ R[2] + tvec[2, 0] > 0):
+        if np.all(points[k] @ R[2] + tvec[2, 0] > 0):  # a refinement behind the camera keeps the start
             out[k, :3, :3], out[k, :3, 3] = R, tvec.reshape(3)
-    rotated = points @ out[:, :3, :3].transpose(0, 2, 1)
-    pc = rotated + out[:, None, :3, 3]
-    residuals = pc[..., :2] / pc[..., 2:3] * np.array([K[0, 0], K[1, 1]]) + np.array([K[0, 2], K[1, 2]]) - pixels
+    rotated, pc, residuals = _residuals(out, points, pixels, K)
     return out, residuals, _batch_jacobian(rotated, pc, K)
 
 
+def _gauss_newton(out: np.ndarray, points: np.ndarray, pixels: np.ndarray, K: np.ndarray, iterations: int,
+                  tolerance_px: float):
+    """Gauss-Newton on M poses at once. The Jacobian each step needs is the one the covariance
+    needs at the end. A step is kept only where it lowers the cost and keeps every point in
+    front of the camera. GN converges only linearly on noisy corners: the stop is on the
+    corners' motion (rms of J delta), a fixed step in m and rad cost ten iterations."""
+    rotated, pc, residuals = _residuals(out, points, pixels, K)
+    cost = np.einsum('mnk,mnk->m', residuals, residuals)
+    J = _batch_jacobian(rotated, pc, K)
+    for _ in range(iterations):
+        H = J.transpose(0, 2, 1) @ J
+        g = J.transpose(0, 2, 1) @ residuals.reshape(len(out), -1, 1)
+        # A tiny ridge keeps a degenerate view (all points on a line) solvable.
+        delta = -np.linalg.solve(H + 1e-12 * np.trace(H, axis1=1, axis2=2)[:, None, None] * np.eye(6), g)[..., 0]
+        moved_px_sq = np.einsum('mi,mij,mj->m', delta, H, delta) / points.shape[1]
+        moving = moved_px_sq > tolerance_px**2
+        if not moving.any():
+            break
+        candidate = out.copy()
+        for k in np.flatnonzero(moving):
+            candidate[k, :3, :3] = rotvec_to_matrix(delta[k, 3:]) @ out[k, :3, :3]
+            candidate[k, :3, 3] += delta[k, :3]
+        c_rotated, c_pc, c_residuals = _residuals(candidate, points, pixels, K)
+        c_cost = np.einsum('mnk,mnk->m', c_residuals, c_residuals)
+        better = moving & (c_cost <= cost) & np.all(c_pc[..., 2] > 0, axis=1)
+        if not better.any():
+            break
+        out[better], rotated[better], pc[better] = candidate[better], c_rotated[better], c_pc[better]
+        residuals[better], cost[better] = c_residuals[better], c_cost[better]
+        J[better] = _batch_jacobian(rotated[better], pc[better], K)
+    return out, residuals, J
+
+
 def refine_pose(T_camera_target: np.ndarray, points: np.ndarray, pixels: np.ndarray, K: np.ndarray,
-                iterations: int = 10, tolerance: float = 1e-8):
+                iterations: int = 10, tolerance_px: float = 1e-3):
     """One pose: see ``refine_poses``; returns (T, residuals (N, 2), J (2N, 6))."""
     T, residuals, J = refine_poses(T_camera_target[None], np.asarray(points, float)[None],
-                                   np.asarray(pixels, float)[None], K, iterations, tolerance)
+                                   np.asarray(pixels, float)[None], K, iterations, tolerance_px)
     return T[0], residuals[0], J[0]
 
 
@@ -265,3 +313,56 @@ class CornerNoise:
     def sigma_px(self) -> float:
         """What the covariance uses: the pooled estimate, or the prior when not pooling."""
         return self.pooled_sigma_px if self.pooled else self.prior_sigma_px
+
+
+@dataclass
+class CornerShrink:
+    """The inward pull of cv2's subpixel corners on a marker's L-corners, and what is left of it.
+
+    cornerSubPix is made for chessboard X-corners: on the corners of a black square it
+    settles inside the square, by ``bias_px(side) = offset_px + inverse_px2 / side`` along the
+    direction from the marker centre (0.12-0.44 px on the simulator's frames, larger for
+    small markers). A bias the noise covariance cannot describe: it shrinks the square and
+    moves the pose away in depth, the same way in every frame. ``correct`` moves the corners
+    back out by the fitted bias; ``covariance`` adds what the fit leaves, ``sigma_px`` of a
+    radial error common to the four corners (a scale error), to the independent corner noise.
+    ``fit`` estimates the three numbers from detected and true corners of a calibration sequence.
+    """
+    offset_px: float = 0.0
+    inverse_px2: float = 0.0
+    sigma_px: float = 0.0
+
+    @property
+    def active(self) -> bool:
+        return bool(self.offset_px or self.inverse_px2 or self.sigma_px)
+
+    @staticmethod
+    def geometry(corners: np.ndarray) -> tuple[np.ndarray, float]:
+        """Unit directions (4, 2) from the centre to each corner, and the mean side (px)."""
+        centred = corners - corners.mean(axis=0)
+        directions = centred / np.linalg.norm(centred, axis=1)[:, None]
+        side_px = float(np.mean(np.linalg.norm(corners - np.roll(corners, 1, axis=0), axis=1)))
+        return directions, side_px
+
+    def bias_px(self, side_px: float) -> float:
+        return self.offset_px + self.inverse_px2 / max(side_px, 1.0)
+
+    def correct(self, corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Corners (4, 2) moved out by the bias, and the 8x8 covariance of the radial residual."""
+        directions, side_px = self.geometry(corners)
+        u = directions.reshape(-1)
+        return corners + self.bias_px(side_px) * directions, self.sigma_px**2 * np.outer(u, u)
+
+    @classmethod
+    def fit(cls, detected: list, truth: list) -> 'CornerShrink':
+        """From (4, 2) detected and true corners of many markers (image pixels)."""
+        sides, radial = [], []
+        for found, true in zip(detected, truth):
+            directions, side_px = cls.geometry(np.asarray(true, float))
+            # Inward is positive: the bias the correction undoes.
+            radial.append(-float(np.mean(np.sum((np.asarray(found, float) - true) * directions, axis=1))))
+            sides.append(side_px)
+        A = np.column_stack([np.ones(len(sides)), 1.0 / np.asarray(sides)])
+        (offset, inverse), *_ = np.linalg.lstsq(A, np.asarray(radial), rcond=None)
+        left = np.asarray(radial) - A @ [offset, inverse]
+        return cls(float(offset), float(inverse), float(np.sqrt(np.mean(left**2))))

@@ -14,7 +14,8 @@ from ar_tracking.markers.detect import Detection, as_gray, make_backend
 from ar_tracking.markers.dictionaries import resolve_dictionary
 from ar_tracking.markers.flow import CornerCarrier
 from ar_tracking.markers.maps import MarkerMap, TargetsConfig, load_targets_yaml, locate_map, single_marker
-from ar_tracking.markers.pose import CornerNoise, IdealPinhole, IppeBranches, pose_covariances, refine_poses
+from ar_tracking.markers.pose import (CornerNoise, CornerShrink, IdealPinhole, IppeBranches, pose_covariances,
+                                     refine_poses)
 from ar_tracking.markers.tools import ToolTracker
 from ar_tracking.targets import TrackedTarget
 
@@ -53,6 +54,15 @@ class TrackerConfig:
     corner_sigma_px: float = 0.2
     # Pool the noise from each target's LM residuals instead (exact for independent corner noise).
     pool_corner_noise: bool = False
+    # The inward pull of subpix corners (aruco backend, corner_refinement 'subpix'), bias =
+    # offset + inverse / side_px, undone before the pose; sigma: its residual, a radial error
+    # common to a marker's corners, added to the covariance. Fitted on the simulator's frames
+    # (test_markers_pose.py, calibration sequence: 0.058 px + 7.7 px^2 / side, residual 0.068 px).
+    # Off by default: the pull depends on the camera's blur and noise, so it is fitted per
+    # camera (CornerShrink.fit on frames with truth) and then given here.
+    corner_shrink_offset_px: float = 0.0
+    corner_shrink_inverse_px2: float = 0.0
+    corner_shrink_sigma_px: float = 0.0
     flow_max_frames: int = 3
 
     def validate(self) -> 'TrackerConfig':
@@ -75,6 +85,13 @@ class FrameResult:
     outlier_ids: dict  # target name -> marker ids rejected by RANSAC
     pairs: list  # tools.PairReading
     tools_active: dict
+    # Every configured target not located in this frame (no pose): 'searching' before its
+    # first sight, 'lost' after. targets + unseen is the complete set of the frame.
+    unseen: list = field(default_factory=list)
+
+    @property
+    def all_targets(self) -> list:
+        return self.targets + self.unseen
 
 
 class MarkerTracker:
@@ -89,8 +106,17 @@ class MarkerTracker:
         self.targets = targets
         self._map_of_id = {i: m for m in targets.maps for i in m.markers}
         self._singles: dict[int, MarkerMap] = {}
+        # Configured targets in a stable order (maps, listed single markers, then singles as
+        # they are first seen when marker_ids is empty), and the names seen since the last reset.
+        self._configured: dict[str, MarkerMap] = {m.name: m for m in targets.maps}
+        for marker_id in config.marker_ids:
+            self.target_of(marker_id)
+        self._seen: set[str] = set()
         self.tools = ToolTracker(targets.pairs, targets.tools)
         self.carrier = CornerCarrier(config.flow_max_frames)
+        subpix = config.backend == 'aruco' and config.corner_refinement == 'subpix'
+        self.shrink = CornerShrink(config.corner_shrink_offset_px, config.corner_shrink_inverse_px2,
+                                   config.corner_shrink_sigma_px) if subpix else CornerShrink()
         # Corner noise depends on the marker's scale in the image: pooled per target.
         self._noise: dict[str, CornerNoise] = {}
         self._branches: dict[str, IppeBranches] = {}
@@ -104,6 +130,7 @@ class MarkerTracker:
         self._noise.clear()
         self._branches.clear()
         self._last_seen_ns.clear()
+        self._seen.clear()
 
     def size_of(self, marker_id: int) -> float:
         return float(self.config.sizes_m.get(marker_id, self.config.default_size_m))
@@ -114,7 +141,9 @@ class MarkerTracker:
         if self.config.marker_ids and marker_id not in self.config.marker_ids:
             return None
         if marker_id not in self._singles:
-            self._singles[marker_id] = single_marker(single_marker_name(marker_id), marker_id, self.size_of(marker_id))
+            single = self._singles[marker_id] = single_marker(single_marker_name(marker_id), marker_id,
+                                                              self.size_of(marker_id))
+            self._configured[single.name] = single
         return self._singles[marker_id]
 
     @property
@@ -161,7 +190,16 @@ class MarkerTracker:
         outliers = {t.name: t.extra['outlier_ids'] for t in tracked if t.extra['outlier_ids']}
         pairs, active = self.tools.update({t.name: t.T_camera_target for t in tracked})
         return FrameResult(targets=tracked, detections=everything, unknown_ids=sorted({d.marker_id for d in unknown}),
-                           outlier_ids=outliers, pairs=pairs, tools_active=active)
+                           outlier_ids=outliers, pairs=pairs, tools_active=active,
+                           unseen=self._unseen(tracked, stamp_ns))
+
+    def _unseen(self, tracked: list[TrackedTarget], stamp_ns: int) -> list[TrackedTarget]:
+        located = {t.name for t in tracked}
+        self._seen |= located
+        return [TrackedTarget(name=name, stamp_ns=stamp_ns, T_camera_target=None,
+                              target_id=target.ids[0] if target.kind == 'marker' else -1, size_m=target.size_m,
+                              score=0.0, state='lost' if name in self._seen else 'searching')
+                for name, target in self._configured.items() if name not in located]
 
     def _branches_of(self, name: str, stamp_ns: int) -> IppeBranches:
         """The target's IPPE history, forgotten after continuity_timeout_s without it (or a jump back)."""
@@ -175,10 +213,11 @@ class MarkerTracker:
         return branches
 
     @staticmethod
-    def _corner_covariance(found: dict, inlier_ids: list, noise: CornerNoise) -> np.ndarray:
+    def _corner_covariance(found: dict, inlier_ids: list, noise: CornerNoise, shrink_cov: dict) -> np.ndarray:
         """Block-diagonal covariance of a target's inlier corners: what the edge fits measured
-        (corner_refinement 'edges'), else independent noise sigma^2 I."""
-        blocks = [noise.sigma_px**2 * np.eye(8) if found[i].corner_covariance is None
+        (corner_refinement 'edges'), else independent noise sigma^2 I plus what is left of the
+        subpix shrink after its correction."""
+        blocks = [noise.sigma_px**2 * np.eye(8) + shrink_cov.get(i, 0.0) if found[i].corner_covariance is None
                   else found[i].corner_covariance for i in inlier_ids]
         out = np.zeros((8 * len(blocks), 8 * len(blocks)))
         for k, block in enumerate(blocks):
@@ -192,9 +231,12 @@ class MarkerTracker:
         # One undistortion call for every corner of the frame.
         ids = [(target, marker_id) for target, found in grouped for marker_id in found]
         ideal_all = pinhole.ideal(np.concatenate([found[i].corners_px for (_, found) in grouped for i in found]))
-        ideal = {}
+        ideal, shrink_cov = {}, {}
         for k, (target, marker_id) in enumerate(ids):
-            ideal.setdefault(target.name, {})[marker_id] = ideal_all[4 * k:4 * k + 4]
+            corners = ideal_all[4 * k:4 * k + 4]
+            if self.shrink.active:  # on the undistorted corners: the lens barely changes a 0.1-0.4 px pull
+                corners, shrink_cov[marker_id] = self.shrink.correct(corners)
+            ideal.setdefault(target.name, {})[marker_id] = corners
         located = []
         for target, found in grouped:
             noise = self._noise.get(target.name)
@@ -215,7 +257,7 @@ class MarkerTracker:
                                            pinhole.K)
             for (target, found, where, noise, _, _), r in zip(batch, residuals):
                 noise.update(r)
-            covariances = pose_covariances(J, np.stack([self._corner_covariance(e[1], e[2].inlier_ids, e[3])
+            covariances = pose_covariances(J, np.stack([self._corner_covariance(e[1], e[2].inlier_ids, e[3], shrink_cov)
                                                         for e in batch]))
             for (target, found, where, noise, _, _), T_k, r, cov in zip(batch, T, residuals, covariances):
                 tracked.append(TrackedTarget(

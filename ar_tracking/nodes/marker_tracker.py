@@ -26,10 +26,10 @@ from ar_tracking.nodes.image_input import ImageInput
 from ar_tracking.sync.stamp_sync import StampSynchronizer
 from msg_adapters.camera_info import camera_info_to_model
 from msg_adapters.errors import MessageError
-from msg_adapters.factory import RCLPY
 from msg_adapters.image import array_to_image
 from msg_adapters.markers import targets_to_marker_array
 from msg_adapters.pose import StampedPose, pose_to_pose_stamped, pose_to_pose_with_covariance
+from msg_adapters.std import bool_to_msg, float_to_float64
 from msg_adapters.time import header_fields
 
 RATE_WINDOW = 30
@@ -92,6 +92,17 @@ class MarkerTrackerNode(DiagnosedNode):
                                     'Corner noise of the covariance, px', low=0.001, high=50.0, read_only=True),
             pool_corner_noise=declare(self, 'pool_corner_noise', d.pool_corner_noise,
                                       'Estimate the corner noise from the LM residuals per target', read_only=True),
+            corner_shrink_offset_px=declare(self, 'corner_shrink_offset_px', d.corner_shrink_offset_px,
+                                            'Inward pull of subpix corners, constant part (px); fitted per '
+                                            'camera with CornerShrink.fit, 0: off', low=0.0, high=5.0,
+                                            read_only=True),
+            corner_shrink_inverse_px2=declare(self, 'corner_shrink_inverse_px2', d.corner_shrink_inverse_px2,
+                                              'Inward pull of subpix corners, part over the marker side '
+                                              '(px^2)', low=0.0, high=500.0, read_only=True),
+            corner_shrink_sigma_px=declare(self, 'corner_shrink_sigma_px', d.corner_shrink_sigma_px,
+                                           'What the shrink correction leaves: radial corner error common to '
+                                           'a marker, added to the covariance (px)', low=0.0, high=5.0,
+                                           read_only=True),
             flow_max_frames=declare(self, 'flow_max_frames', d.flow_max_frames,
                                     'Frames a lost marker is carried by optical flow (0: off)', low=0, high=30,
                                     read_only=True),
@@ -170,16 +181,16 @@ class MarkerTrackerNode(DiagnosedNode):
             pub.publish(pose_to_pose_with_covariance(
                 StampedPose(stamp_ns, frame_id, target.T_camera_target, target.covariance)))
         # Visualization is built only for a subscriber (as image_transport does): it costs more than the poses.
+        # It is the complete set of the frame: configured targets without a pose as searching / lost.
         if self._targets_pub.get_subscription_count() > 0:
-            self._targets_pub.publish(targets_to_marker_array(result.targets, stamp_ns, frame_id))
+            self._targets_pub.publish(targets_to_marker_array(result.all_targets, stamp_ns, frame_id))
         for reading in result.pairs:
-            self._tool_pub(Float64, reading.name, 'distance').publish(RCLPY.new('std_msgs/msg/Float64',
-                                                                                data=reading.distance_m))
+            self._tool_pub(Float64, reading.name, 'distance').publish(float_to_float64(reading.distance_m))
             pair = next(p for p in self.tracker.targets.pairs if p.name == reading.name)
             self._tool_pub(PoseStamped, reading.name, 'relative_pose').publish(
                 pose_to_pose_stamped(StampedPose(stamp_ns, pair.from_target, reading.T_from_to)))
         for name, active in result.tools_active.items():
-            self._tool_pub(Bool, name, 'active').publish(RCLPY.new('std_msgs/msg/Bool', data=bool(active)))
+            self._tool_pub(Bool, name, 'active').publish(bool_to_msg(active))
         if self.publish_debug and self._debug_pub.get_subscription_count() > 0:
             picture = draw_frame(image, result.detections, result.targets, self.tracker.pinhole)
             self._debug_pub.publish(array_to_image(picture, 'bgr8', stamp_ns, frame_id))
