@@ -23,3 +23,8 @@ def ns_to_duration(ns: int, factory=RCLPY):
 def header_fields(msg) -> tuple[int, str]:
     """(stamp_ns, frame_id) of a message with a std_msgs/Header."""
     return stamp_to_ns(msg.header.stamp), str(msg.header.frame_id)
+
+
+def ns_to_clock(ns: int, factory=RCLPY):
+    """rosgraph_msgs/Clock at ``ns``: what a player publishes for nodes with use_sim_time."""
+    return factory.new('rosgraph_msgs/msg/Clock', clock=ns_to_stamp(ns, factory))

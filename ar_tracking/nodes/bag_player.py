@@ -19,8 +19,8 @@ from rosbags.interfaces import Qos, QosReliability
 from ar_tracking.bag import BagError, common_qos, open_bag, qos_from_dict
 from ar_tracking.bag.playback import PlaybackClock, select_topics, time_window
 from ar_tracking.nodes.common import DiagnosedNode, declare, run_node
-from msg_adapters.factory import RCLPY, rclpy_class
-from msg_adapters.time import ns_to_stamp
+from msg_adapters.factory import rclpy_class
+from msg_adapters.time import ns_to_clock
 
 # In 'max' mode, how long one timer callback may publish before giving the executor back.
 MAX_MODE_SLICE_NS = 20_000_000
@@ -236,7 +236,7 @@ class BagPlayer(DiagnosedNode):
     def _publish_clock(self) -> None:
         if self._playback_clock is not None and self.rate is not None:
             self._bag_now_ns = self._playback_clock.bag_now_ns(time.monotonic_ns())
-        self._clock_publisher.publish(RCLPY.new('rosgraph_msgs/msg/Clock', clock=ns_to_stamp(self._bag_now_ns)))
+        self._clock_publisher.publish(ns_to_clock(self._bag_now_ns))
 
     def toggle_pause(self) -> bool:
         """Pause or resume; True when now paused."""
