@@ -13,12 +13,20 @@ nodes:
     parameters: {dictionary: DICT_APRILTAG_36h11, backend: apriltag, targets_file: $(dirname)/demo/tags_map.yaml,
                  image_transport: compressed}
     remaps: {markers/targets: markers/tags/targets}
+  # The tool stands on the floor and the camera looks down on it, upright: the search covers views within
+  # 35 deg of straight above (model z towards the camera), a camera roll of +-30 deg and 0.45-1.8 m.
   - executable: markerless_tracker
     param_files: [markerless_tracker.yaml]
     parameters:
       model_files: ['$(dirname)/../bags/meshes/tool.stl']
       model_names: [tool]
-      distance_m: [0.5, 2.8]
+      reference_rpy_deg: [180.0, 0.0, 0.0]
+      longitude_deg: [-35.0, 35.0]
+      latitude_deg: [-35.0, 35.0]
+      roll_deg: [-30.0, 30.0]
+      distance_m: [0.45, 1.8]
+      # A detection takes 0.3-0.7 s: one attempt in 30 frames (2 s) keeps such frames under 5 % of the stream.
+      detect_every_n_frames: 30
       image_transport: compressed
   - executable: imu_ekf
     param_files: [imu_ekf.yaml]

@@ -6,6 +6,8 @@ markerless_tracker:
     scale: 1.0
     template_width_m: 0.0
     min_score: 0.5
+    detect_min_score: 0.75
+    detect_every_n_frames: 20
     longitude_deg: [-30.0, 30.0]
     latitude_deg: [-30.0, 30.0]
     roll_deg: [-180.0, 180.0]

@@ -81,3 +81,37 @@ def test_template_larger_than_the_image_is_refused(tmp_path):
     with pytest.raises(DetectionError, match='poster.png.*larger than the 640x480 image'):
         train(model, CameraModel.from_intrinsics(640, 480, 600.0, 600.0, 319.5, 239.5),
               PoseRange(distance_m=(0.2, 1.0)), progress=False)
+
+
+# Frames: B background, O the box. Detection runs on one untracked frame in 3 (frames 0, 3, 6, ...);
+# a detection is reported only once the next frame's refinement confirms it.
+BUDGET_CASES = [
+    # name, frames, expected states, expected detection attempts
+    ('found on the next due frame, confirmed on the one after', 'BBBBOOOOO',
+     ['searching'] * 7 + ['tracking'] * 2, 3),
+    ('a detection the next frame does not confirm is never reported', 'BBBOBBB', ['searching'] * 7, 3),
+]
+
+
+@pytest.mark.parametrize('name, frames, states, attempts', BUDGET_CASES, ids=[c[0] for c in BUDGET_CASES])
+def test_detection_budget_and_confirmation(mesh_path, name, frames, states, attempts):
+    from ar_tracking.markerless.detect import Detector, PoseRange, train
+    from ar_tracking.markerless.refine import edge_pyramid
+
+    model = load_object_model(mesh_path, units='m')
+    T = make_transform(matrix_from_rpy(0.5, 0.5, 0.2), [0.02, 0.01, 1.0])
+    background = textured_background(CAMERA)
+    seen = render_frame(CAMERA, [SceneObject(*box_mesh(SIZE), T)], background)
+    pose_range = PoseRange(longitude_deg=(-10, 10), latitude_deg=(-10, 10), distance_m=(0.9, 1.1),
+                           reference_rpy_deg=tuple(np.degrees([0.5, 0.5, 0.2])), view_step_deg=10.0)
+    detector = Detector(model, CAMERA, train(model, CAMERA, pose_range, progress=False), min_score=0.75)
+    tracker = ObjectTracker(model, CAMERA, detector, min_score=0.5, detect_every_n_frames=3, confirm_frames=1)
+    got = []
+    for kind in frames:
+        state = tracker.update(edge_pyramid(seen if kind == 'O' else background.astype(np.uint8)))
+        got.append(state.state)
+        assert (state.T_camera_model is not None) == (state.state == 'tracking')
+        if state.state == 'tracking':
+            assert np.linalg.norm(state.reference_point_camera - T[:3, 3]) < 0.005
+    assert got == states
+    assert tracker.detection_attempts == attempts

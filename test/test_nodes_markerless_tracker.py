@@ -17,6 +17,7 @@ from ar_tracking.geometry.transforms import make_transform, matrix_from_rpy
 from ar_tracking.markerless.scenes import SceneObject, box_mesh, render_frame, textured_background
 from msg_adapters.camera_info import model_to_camera_info
 from msg_adapters.image import array_to_image
+from msg_adapters.markers import marker_array_to_targets
 from msg_adapters.pose import pose_with_covariance_to_pose
 
 CAMERA = CameraModel.from_intrinsics(640, 480, 600.0, 600.0, 319.5, 239.5)
@@ -27,10 +28,14 @@ def test_node_tracks_a_box_then_reports_lost(tmp_path):
     from ar_tracking.nodes.markerless_tracker import MarkerlessTrackerNode
 
     path = tmp_path / 'box.stl'
-    trimesh.Trimesh(*box_mesh([0.2, 0.15, 0.1])).export(path)
+    # The file's frame is off the box's centre, so its pose differs from the centre-of-gravity pose.
+    offset = np.array([0.05, -0.02, 0.01])
+    trimesh.Trimesh(*box_mesh([0.2, 0.15, 0.1])).apply_translation(offset).export(path)
     T = make_transform(matrix_from_rpy(0.5, 0.5, 0.2), [0.02, 0.01, 1.0])
     background = textured_background(CAMERA)
-    frames = [render_frame(CAMERA, [SceneObject(*box_mesh([0.2, 0.15, 0.1]), T)], background)] * 3 + [background.astype(np.uint8)]
+    # Frame 0: the detection (not yet believed); 1: its confirmation; 2, 3: tracked; 4: nothing to see.
+    seen = render_frame(CAMERA, [SceneObject(*box_mesh([0.2, 0.15, 0.1]), T)], background)
+    frames = [seen] * 4 + [background.astype(np.uint8)]
     rclpy.init()
     try:
         tracker = MarkerlessTrackerNode(parameter_overrides=[
@@ -61,13 +66,21 @@ def test_node_tracks_a_box_then_reports_lost(tmp_path):
             while len(objects) <= k and time.monotonic() < deadline:
                 executor.spin_once(timeout_sec=0.05)
         assert len(objects) == len(frames)
-        # Three frames tracked, the empty one 'lost' and without a pose.
+        # Three frames tracked; the detection frame and the empty one publish no pose.
         assert len(poses) == 3 and len(distances) == 3
         pose = pose_with_covariance_to_pose(poses[-1])
         assert np.linalg.norm(pose.T[:3, 3] - T[:3, 3]) < 0.005
         assert abs(distances[-1].data - np.linalg.norm(T[:3, 3])) < 0.005
-        assert [m.action for m in objects[-1].markers if m.ns == 'box'] == [2]
         assert tracker.states[0].state == 'lost'
+        # Every frame's MarkerArray names the box: a DELETE while not tracked, the pose and the mesh while tracked.
+        per_frame = [marker_array_to_targets(msg) for msg in objects]
+        assert [[t.name for t in targets] for targets in per_frame] == [['box']] * len(frames)
+        assert [targets[0].T_camera_target is None for targets in per_frame] == [True, False, False, False, True]
+        tracked = per_frame[2][0]
+        assert tracked.extra['mesh_resource'] == path.resolve().as_uri() and tracked.extra['mesh_scale'] == 1.0
+        # The mesh marker sits at the model file's frame: the pose at the centre of gravity moved back by it.
+        T_camera_model = tracked.T_camera_target @ tracked.extra['T_target_model']
+        assert np.linalg.norm(T_camera_model[:3, 3] - (T @ make_transform(np.eye(3), -offset))[:3, 3]) < 0.005
         tracker.destroy_node()
         probe.destroy_node()
     finally:

@@ -38,8 +38,11 @@ N_BINS = 8
 SEARCH_RADIUS_PX = 7.0
 # Spread of the orientation maps (pixels at the search level); the search grid steps by this.
 SPREAD_PX = 2
-# Gradient magnitude (grey levels per pixel) an image point needs to vote.
+# Gradient magnitude (grey levels per pixel) an image point needs to vote, at most (see VOTE_PERCENTILE).
 VOTE_GRADIENT = 15.0
+MIN_VOTE_GRADIENT = 5.0
+# Percentile of the gradient magnitudes that sets the vote threshold between those two.
+VOTE_PERCENTILE = 60
 MAX_POINTS = 32
 # Coarse matches scored again one level finer, and how far (finer-level px) around each.
 VERIFY_COUNT = 300
@@ -48,6 +51,12 @@ POSITIONS_PER_TEMPLATE = 4
 # Fraction of a template-sized window that must hold voting edges for the window to be searched.
 MIN_EDGE_DENSITY = 0.1
 VERIFY_SHIFT_PX = 3
+# Besides the best matches, the best VERIFY_PER_PLACE coarse matches of every PLACE_RADIUS_PX cell are verified,
+# and up to EXTRA_CANDIDATES candidates from cells the best ones missed are refined.
+VERIFY_PER_PLACE = 3
+EXTRA_CANDIDATES = 6
+TEMPLATES_PER_POSITION = 2
+PLACE_RADIUS_PX = 40.0
 
 
 class DetectionError(ArTrackingError):
@@ -181,7 +190,9 @@ def _orientation_responses(level: EdgeImage, spread_px: int = SPREAD_PX) -> np.n
     bins = np.minimum((angle / np.pi * N_BINS).astype(np.int32), N_BINS - 1)
     kernel = np.ones((2 * spread_px + 1, 2 * spread_px + 1), np.uint8)
     mask = np.zeros(mag.shape, np.uint8)
-    strong = mag >= VOTE_GRADIENT
+    # A dull object on a plain floor has weak edges, a textured scene strong ones everywhere: the
+    # threshold follows the image, between MIN_VOTE_GRADIENT and VOTE_GRADIENT.
+    strong = mag >= np.clip(np.percentile(mag, VOTE_PERCENTILE), MIN_VOTE_GRADIENT, VOTE_GRADIENT)
     for b in range(N_BINS):
         mask |= cv2.dilate(((bins == b) & strong).astype(np.uint8), kernel) << b
     centres = (np.arange(N_BINS) + 0.5) * np.pi / N_BINS
@@ -196,6 +207,23 @@ def _orientation_responses(level: EdgeImage, spread_px: int = SPREAD_PX) -> np.n
 class Candidate:
     coarse_score: float
     T_camera_model: np.ndarray
+
+
+def _place(pixel) -> tuple:
+    """The cell of the image (PLACE_RADIUS_PX square, full resolution) a pixel falls in."""
+    return int(pixel[0] // PLACE_RADIUS_PX), int(pixel[1] // PLACE_RADIUS_PX)
+
+
+def _best_per_place(found: list, per_place: int) -> list:
+    """Indices of the best ``per_place`` coarse matches of every place; ``found`` rows are
+    (score, level, x, y, ...) at their level, best first."""
+    taken, out = {}, []
+    for i, f in enumerate(found):
+        cell = _place(((f[2] + 0.5) * 2 ** f[1], (f[3] + 0.5) * 2 ** f[1]))
+        if taken.get(cell, 0) < per_place:
+            taken[cell] = taken.get(cell, 0) + 1
+            out.append(i)
+    return out
 
 
 class Detector:
@@ -298,22 +326,41 @@ class Detector:
             top = np.take_along_axis(scores, best, axis=1)
             t, j = np.nonzero(top >= self.coarse_min_score)
             position = best[t, j]
+            # Clutter elsewhere can take every template's best positions: each position also keeps its
+            # own best templates, so the object is among the matches wherever it is.
+            m = min(TEMPLATES_PER_POSITION, scores.shape[0])
+            own = np.argpartition(-scores, m - 1, axis=0)[:m]
+            t2, p2 = own.reshape(-1), np.tile(np.arange(scores.shape[1]), m)
+            keep = scores[t2, p2] >= self.coarse_min_score
+            pairs = np.unique(np.concatenate([t * scores.shape[1] + position,
+                                              t2[keep] * scores.shape[1] + p2[keep]]))
+            t, position = pairs // scores.shape[1], pairs % scores.shape[1]
             fine = self._rank_finer(pyramid[max(level - 1, 0)], 2 ** min(level, 1), params[t],
                                     xs.reshape(-1)[position], ys.reshape(-1)[position], max(level - 1, 0))
             found += [(f, level, int(x), int(y), int(params[i, 0])) + tuple(params[i, 1:]) for f, x, y, i in
                       zip(fine, xs.reshape(-1)[position], ys.reshape(-1)[position], t)]
         found.sort(key=lambda f: -f[0])
-        verified = self._verify(pyramid, found[:VERIFY_COUNT])
+        # Dense clutter (a marker map) makes every template score high there and can take every slot: the
+        # best matches are joined by the best of each other place, so the object elsewhere is tried too.
+        chosen = set(range(min(VERIFY_COUNT, len(found)))) | set(_best_per_place(found, VERIFY_PER_PLACE))
+        verified = self._verify(pyramid, [found[i] for i in sorted(chosen)])
         verified.sort(key=lambda f: -f[0])
-        out = []
+        out, places = [], set()
         for score, u, view_index, roll, d in verified:
             T = self._pose(u, view_index, roll, d)
             if any(np.linalg.norm(T[:3, 3] - c.T_camera_model[:3, 3]) < 0.02 * d
                    and rotation_angle_deg(T[:3, :3].T @ c.T_camera_model[:3, :3]) < 10 for c in out):
                 continue
             out.append(Candidate(score, T))
+            places.add(_place(u))
             if len(out) >= self.max_candidates:
                 break
+        for score, u, view_index, roll, d in verified:
+            if len(out) >= self.max_candidates + EXTRA_CANDIDATES:
+                break
+            if _place(u) not in places:
+                out.append(Candidate(score, self._pose(u, view_index, roll, d)))
+                places.add(_place(u))
         return out
 
     def _rank_finer(self, edge: EdgeImage, step: int, params: np.ndarray, x: np.ndarray, y: np.ndarray,

@@ -40,6 +40,8 @@ class ObjectModel:
     convex: bool = True
     size_m: float = 0.0             # bounding-box diagonal
     face_normals: np.ndarray = field(default=None)
+    # Metres per coordinate unit of the file (unit times scale): what a viewer loading the file needs.
+    file_scale_m: float = 1.0
 
     def __post_init__(self):
         if self.face_normals is None:
@@ -48,6 +50,13 @@ class ObjectModel:
             self.face_normals = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-18)
         self.size_m = float(np.linalg.norm(np.ptp(self.vertices, axis=0)))
         self._render_mesh = None
+
+    @property
+    def T_reference_model(self) -> np.ndarray:
+        """The model file's frame in the reference-point frame (same axes, origin at the reference point)."""
+        T = np.eye(4)
+        T[:3, 3] = -self.reference_point
+        return T
 
     @property
     def render_mesh(self):
@@ -103,7 +112,8 @@ def load_object_model(path, *, units: str | None, scale: float = 1.0, name: str 
                        faces=np.asarray(mesh.faces, np.int64), edge_points=edge_points, edge_faces=edge_faces,
                        edge_is_crease=edge_is_crease,
                        reference_point=np.asarray(reference_point, float).reshape(3),
-                       convex=bool(mesh.is_convex), face_normals=np.asarray(mesh.face_normals, float))
+                       convex=bool(mesh.is_convex), face_normals=np.asarray(mesh.face_normals, float),
+                       file_scale_m=UNIT_SCALE[units] * float(scale))
 
 
 def _trackable_edges(mesh, crease_deg: float):

@@ -29,18 +29,38 @@ class ObjectState:
 
 
 class ObjectTracker:
-    """Tracks one model: refine from the last pose; below ``min_score`` detect again (if a detector is set)."""
+    """Tracks one model: refine from the last pose; below ``min_score`` detect again (if a detector is set).
+
+    A detection costs hundreds of milliseconds, a refinement tens: while the object is not
+    tracked, detection runs on one frame in ``detect_every_n_frames`` (the first untracked
+    frame included) and the frames between report 'searching' or 'lost' at once, so a live
+    stream is not stalled frame after frame.
+
+    A detection's score is the best of many refined candidates, so a wrong pose can reach it
+    by chance; the refinements of the next ``confirm_frames`` frames, each on its own image,
+    must reach the detector's ``min_score`` as well before the object is reported tracked.
+    """
 
     def __init__(self, model: ObjectModel, camera: CameraModel, detector: Detector | None = None,
-                 min_score: float = 0.5, search_range_px: int = 6):
+                 min_score: float = 0.5, search_range_px: int = 6, detect_every_n_frames: int = 1,
+                 confirm_frames: int = 1):
+        if detect_every_n_frames < 1 or confirm_frames < 0:
+            raise ModelError(f'{model.path}: detect_every_n_frames must be at least 1 and confirm_frames at '
+                             f'least 0, got {detect_every_n_frames} and {confirm_frames}')
         self.model, self.camera, self.detector = model, camera, detector
         self.min_score = min_score
         self.search_range_px = search_range_px
+        self.detect_every_n_frames = int(detect_every_n_frames)
+        self.confirm_frames = int(confirm_frames)
         self.T_camera_model: np.ndarray | None = None
         self.state = 'searching'
+        self.detection_attempts = 0
+        self._untracked_frames = 0
+        self._to_confirm = 0
 
     def init_pose(self, T_camera_model: np.ndarray) -> None:
         self.T_camera_model = np.asarray(T_camera_model, float)
+        self._to_confirm = 0
 
     def update(self, pyramid: EdgePyramid) -> ObjectState:
         result = None
@@ -48,17 +68,27 @@ class ObjectTracker:
             # Beyond a few pixels of motion per frame, start one pyramid level up.
             first = (0, self.search_range_px) if self.search_range_px <= 6 else (1, -(-self.search_range_px // 2))
             result = refine_pose(self.model, self.camera, pyramid, self.T_camera_model, schedule=(first, (0, 3)))
-            if result is not None and result.score < self.min_score:
-                result = None
+            threshold = self.detector.min_score if self._to_confirm else self.min_score
+            if result is None or result.score < threshold:
+                result, self._to_confirm = None, 0
+            elif self._to_confirm:
+                self._to_confirm -= 1
         if result is None and self.detector is not None:
-            result = self.detector.detect(pyramid)
+            if self._untracked_frames % self.detect_every_n_frames == 0:
+                self.detection_attempts += 1
+                result = self.detector.detect(pyramid)
+                self._to_confirm = self.confirm_frames if result is not None else 0
+            self._untracked_frames += 1
         if result is None:
             # 'searching' until a first match; once tracked, a frame without a match is 'lost'.
             self.state = 'searching' if self.state == 'searching' and self.detector is not None else 'lost'
             self.T_camera_model = None
             return ObjectState(self.model.name, self.state)
-        self.state = 'tracking'
         self.T_camera_model = result.T_camera_model
+        if self._to_confirm:
+            return ObjectState(self.model.name, self.state)
+        self.state = 'tracking'
+        self._untracked_frames = 0
         ref = result.T_camera_model[:3, :3] @ self.model.reference_point + result.T_camera_model[:3, 3]
         return ObjectState(self.model.name, 'tracking', result.score, result.T_camera_model.copy(), ref,
                            covariance_at_point(result.covariance, ref))

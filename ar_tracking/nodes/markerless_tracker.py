@@ -4,12 +4,14 @@ Subscribes ``camera/image_raw`` (or ``.../compressed``, parameter image_transpor
 ``camera/camera_info``, matched by stamp. Publishes per object ``markerless/<object>/pose``
 (PoseWithCovarianceStamped at the reference point, camera optical frame; nothing while the
 object is not tracked), ``markerless/<object>/distance`` (Float64, reference point to camera,
-m), ``markerless/objects`` (MarkerArray with score and state), per pair of objects
+m), ``markerless/objects`` (MarkerArray, every frame, every object: score, state and the CAD
+mesh at the model file's frame; DELETE while not tracked), per pair of objects
 ``markerless/<a>__<b>/distance`` (Float64, m) and ``markerless/<a>__<b>/relative_pose``
 (PoseStamped of b's reference frame in a's), optionally ``markerless/debug_image``, and the
 score and state of every object in /diagnostics.
 """
 import itertools
+from pathlib import Path
 
 import cv2
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
@@ -49,6 +51,12 @@ class MarkerlessTrackerNode(DiagnosedNode):
                         low=0.0, high=100.0, read_only=True)
         self.min_score = declare(self, 'min_score', 0.5, 'Score under which an object is re-detected', low=0.0,
                                  high=1.0, read_only=True)
+        self.detect_min_score = declare(self, 'detect_min_score', 0.75, 'Score a detection must reach to be '
+                                        'believed (stricter than min_score: no prior backs it)', low=0.0,
+                                        high=1.0, read_only=True)
+        self.detect_every = declare(self, 'detect_every_n_frames', 20, 'While an object is not tracked, run '
+                                    'detection on one frame in this many (the others report at once)', low=1,
+                                    high=1000, read_only=True)
         self.pose_range = PoseRange(
             longitude_deg=tuple(declare(self, 'longitude_deg', [-30.0, 30.0], 'Detection: longitude range, deg',
                                         read_only=True)),
@@ -78,6 +86,10 @@ class MarkerlessTrackerNode(DiagnosedNode):
             raise ModelError(f'model_names has {len(names)} entries for {len(files)} model_files')
         self.models = [load_model(f, units=units, scale=scale, name=n, template_width_m=width)
                        for f, n in zip(files, names)]
+        # The overlay draws the CAD wireframe and the demo evaluates the model file's frame from these.
+        self._mesh_extra = [{} if m.planar else {'mesh_resource': Path(m.path).resolve().as_uri(),
+                                                 'T_target_model': m.T_reference_model, 'mesh_scale': m.file_scale_m}
+                            for m in self.models]
         self.tracker = None
         self._camera = None
         self.states = []
@@ -106,8 +118,8 @@ class MarkerlessTrackerNode(DiagnosedNode):
             return True
         try:
             trackers = [ObjectTracker(m, camera, Detector(m, camera, train(m, camera, self.pose_range, self.cache_dir,
-                                                                             progress=False), self.min_score),
-                                      self.min_score) for m in self.models]
+                                                                             progress=False), self.detect_min_score),
+                                      self.min_score, detect_every_n_frames=self.detect_every) for m in self.models]
             self.tracker = MultiTracker(trackers)
         except ArTrackingError as exc:
             self.reject('configuration', exc)
@@ -141,7 +153,7 @@ class MarkerlessTrackerNode(DiagnosedNode):
             T = state.T_camera_reference
             targets.append(TrackedTarget(state.name, stamp_ns, T, state.covariance, target_id=k,
                                          size_m=self.models[k].size_m, score=state.score, state=state.state,
-                                         source='markerless'))
+                                         source='markerless', extra=self._mesh_extra[k]))
             if T is None:
                 continue
             self._pub(PoseWithCovarianceStamped, f'markerless/{state.name}/pose').publish(
@@ -164,6 +176,9 @@ class MarkerlessTrackerNode(DiagnosedNode):
 
     def diagnostic_values(self) -> dict:
         values = {}
+        if self.tracker is not None:
+            for tracker in self.tracker.trackers:
+                values[f'{tracker.model.name}/detection_attempts'] = tracker.detection_attempts
         for state in self.states:
             values[f'{state.name}/state'] = state.state
             values[f'{state.name}/score'] = round(state.score, 4)
