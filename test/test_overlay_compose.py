@@ -50,4 +50,4 @@ def test_predicted_outline_is_dashed_and_tracked_is_not():
 def test_without_camera_info_the_frame_says_so():
     image = compose(OverlayFrame(image=np.full((480, 640, 3), 90, np.uint8), camera=None,
                                  targets=[TrackedTarget('m', 0, T, size_m=0.1)]))
-    assert (image[440:, :300] != 90).any()          # the alert line at the bottom
+    assert (image[:40, :300] != 90).any()           # the alert line at the top

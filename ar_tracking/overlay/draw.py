@@ -105,23 +105,27 @@ def pose_lines(name: str, T_camera_target: np.ndarray, score: float, state: str,
     x, y, z = T_camera_target[:3, 3] * 1000.0
     roll, pitch, yaw = np.degrees(rpy_from_matrix(T_camera_target[:3, :3]))
     colour = STATE_COLOURS.get(state, WHITE)
-    return [PanelLine(f'{name}  [{state} / {source}]  score {score:.2f}', colour),
-            PanelLine(f'  x {x:8.1f}  y {y:8.1f}  z {z:8.1f} mm', colour),
-            PanelLine(f'  roll {roll:7.1f}  pitch {pitch:7.1f}  yaw {yaw:7.1f} deg', colour)]
+    return [PanelLine(f'{name} [{state}/{source}] {score:.2f}  x {x:.1f} y {y:.1f} z {z:.1f} mm', colour),
+            PanelLine(f'    roll {roll:.1f} pitch {pitch:.1f} yaw {yaw:.1f} deg', colour)]
 
 
-def draw_panel(image, lines: list, origin_px=(8, 8), line_px=18, alpha=0.55) -> None:
-    """A translucent box of text lines in the top-left corner."""
+PANEL_SCALE = 0.4
+PANEL_LINE_PX = 14
+
+
+def draw_panel(image, lines: list, margin_px=6, alpha=0.6) -> None:
+    """A translucent box of text lines in the bottom-left corner, out of the way of a centred scene."""
     if not lines:
         return
-    width = max(cv2.getTextSize(line.text, cv2.FONT_HERSHEY_SIMPLEX, 0.5, 1)[0][0] for line in lines) + 12
-    height = line_px * len(lines) + 8
-    x0, y0 = origin_px
+    width = max(cv2.getTextSize(line.text, cv2.FONT_HERSHEY_SIMPLEX, PANEL_SCALE, 1)[0][0] for line in lines) + 10
+    height = PANEL_LINE_PX * len(lines) + 6
+    x0 = margin_px
+    y0 = max(image.shape[0] - margin_px - height, 0)
     x1, y1 = min(x0 + width, image.shape[1] - 1), min(y0 + height, image.shape[0] - 1)
     roi = image[y0:y1, x0:x1]
     roi[:] = (roi * (1 - alpha)).astype(image.dtype)
     for k, line in enumerate(lines):
-        put_text(image, line.text, (x0 + 6, y0 + line_px * (k + 1)), line.colour)
+        put_text(image, line.text, (x0 + 5, y0 + PANEL_LINE_PX * (k + 1)), line.colour, PANEL_SCALE)
 
 
 def draw_measurement(image, camera: CameraModel, p_camera_a, p_camera_b, label: str, colour=CYAN) -> None:
@@ -137,7 +141,6 @@ def draw_measurement(image, camera: CameraModel, p_camera_a, p_camera_b, label: 
 
 
 def draw_alerts(image, messages: list) -> None:
-    """Problems (no camera_info, a missing mesh, ...) written at the bottom of the frame."""
-    h = image.shape[0]
-    for k, text in enumerate(reversed(messages)):
-        put_text(image, text, (8, h - 10 - 18 * k), RED, 0.5)
+    """Problems (no camera_info, a missing mesh, ...) written at the top of the frame."""
+    for k, text in enumerate(messages):
+        put_text(image, text, (8, 20 + 18 * k), RED, 0.5)
