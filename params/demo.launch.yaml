@@ -5,13 +5,18 @@
 nodes:
   - executable: marker_tracker
     param_files: [marker_tracker.yaml]
+    # The edge fits' covariance leaves out their bias on this camera's blurred JPEG frames: the
+    # CornerFloor fitted on the simulator's straight-in frames (README, marker tracker).
     parameters: {dictionary: DICT_4X4_50, marker_ids: '7', default_size_m: 0.1, corner_refinement: edges,
+                 corner_floor_sigma_px: 0.045, corner_scale_sigma_px: 0.02, corner_scale_inverse_px2: 1.0,
                  image_transport: compressed}
   - executable: marker_tracker
     name: tag_tracker
     param_files: [marker_tracker.yaml]
+    # AprilTag's corners on these frames: 0.12-0.3 px each and a 0.1-0.35 px radial error common to a
+    # tag, correlated across the map's four tags: more than corner_sigma_px alone (README, marker tracker).
     parameters: {dictionary: DICT_APRILTAG_36h11, backend: apriltag, targets_file: $(dirname)/demo/tags_map.yaml,
-                 image_transport: compressed}
+                 corner_floor_sigma_px: 0.3, corner_scale_sigma_px: 0.4, image_transport: compressed}
     remaps: {markers/targets: markers/tags/targets}
   # The tool stands on the floor and the camera looks down on it, upright: the search covers views within
   # 35 deg of straight above (model z towards the camera), a camera roll of +-30 deg and 0.45-1.8 m.
@@ -41,6 +46,8 @@ nodes:
       image_transport: compressed
       target_topics: ['/markers/targets', '/markers/tags/targets', '/markerless/objects']
       # Where the scene's targets are (as fusion knows them), drawn through the fused pose when unseen.
-      world_targets: [marker_7, map]
-      world_target_poses: [0.2, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
-      world_target_sizes_m: [0.1, 0.18]
+      # (size 0: axes and name only, for the CAD tool)
+      world_targets: [marker_7, map, tool]
+      world_target_poses: [0.2, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0,
+                           -0.22, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+      world_target_sizes_m: [0.1, 0.18, 0.0]

@@ -32,6 +32,8 @@ def run(args) -> int:
     tracker = MarkerTracker(config)
     report = []
     for path in tqdm(args.images, desc='detect-markers', unit='image', disable=len(args.images) < 2):
+        if not Path(path).is_file():
+            raise ArTrackingError(f'{path}: no such file')
         image = cv2.imread(path, cv2.IMREAD_GRAYSCALE)
         if image is None:
             raise ArTrackingError(f'{path}: not an image OpenCV can read')

@@ -46,7 +46,7 @@ def _add_lazy_subcommands(parser, table: dict, argv: list, dest: str) -> None:
             _add_lazy_subcommands(sub_parser, module.SUBCOMMANDS, rest, f'{dest}_{cmd}'.replace('-', '_'))
         else:
             module.add_arguments(sub_parser)
-            sub_parser.set_defaults(_module=module_name)
+            sub_parser.set_defaults(_module=module_name, _parser=sub_parser)
 
 
 def build_parser(argv: list) -> argparse.ArgumentParser:
@@ -60,7 +60,14 @@ def build_parser(argv: list) -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    args = build_parser(argv).parse_args(argv)
+    parser = build_parser(argv)
+    args, extras = parser.parse_known_args(argv)
+    if extras:
+        # Report it with the subcommand's own usage, not the top-level one.
+        hint = ''
+        if any(not e.startswith('-') for e in extras):
+            hint = " (a glob such as 'dir/*.jpg' must be quoted, or the shell expands it into many arguments)"
+        getattr(args, '_parser', parser).error(f'unrecognized arguments: {" ".join(extras)}{hint}')
     try:
         return int(importlib.import_module(args._module).run(args) or 0)
     except ArTrackingError as exc:

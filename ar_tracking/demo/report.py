@@ -45,7 +45,7 @@ def evaluate_tracker(name: str, estimate: Trajectory, truth_camera: Trajectory, 
     ``tracked_fraction`` is over the frames where the target is in view and not fully occluded.
     """
     visible = set(int(s) for s in visible_stamps_ns)
-    tracked = int(sum(int(s) in visible for s in estimate.stamps_ns))
+    tracked = len(visible & set(int(s) for s in estimate.stamps_ns))
     fraction = tracked / len(visible) if visible else 0.0
     if len(estimate) == 0:
         return TrackerResult(name, None, None, None, fraction, tracked, len(visible))
@@ -187,7 +187,7 @@ def plot_errors(trackers: list, fused_eval, outages_s, path, title: str | None =
     axes[1].set_ylabel('rotation error [deg]')
     axes[1].set_yscale('log')
     axes[1].set_xlabel('time [s] (grey: every target occluded)')
-    axes[0].legend(loc='upper left', fontsize=8)
+    axes[0].legend(loc='best', fontsize=8, framealpha=0.6)
     if title:
         axes[0].set_title(title)
     fig.tight_layout()

@@ -6,6 +6,7 @@ message, spin until every node has taken it), so nothing is dropped and the resu
 same on every run and machine.
 """
 import dataclasses
+import os
 import time
 from collections import defaultdict
 from dataclasses import dataclass, field
@@ -22,6 +23,7 @@ from ar_tracking.evaluation.trajectory import Trajectory
 from ar_tracking.launch.graph import GraphError, load_graph
 from ar_tracking.launch.in_process import node_class
 from ar_tracking.testing.replay import Replay
+from ar_tracking.testing.ros_domain import claim_free_domain
 from msg_adapters.factory import rclpy_class
 from msg_adapters.markers import marker_array_to_targets
 from msg_adapters.pose import odometry_to_state
@@ -85,8 +87,10 @@ def run_graph_over_bag(graph_path, bag_path, outputs: dict, *, topics=None, para
     wanted = [t.name for t in bag.topics if topics is None or t.name in topics]
     total = sum(t.count for t in bag.topics if t.name in wanted)
     result = RunOutput()
+    # A private domain on localhost: no other ROS traffic can enter the result.
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     context = rclpy.Context()
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    rclpy.init(context=context, domain_id=claim_free_domain(), signal_handler_options=SignalHandlerOptions.NO)
     nodes = []
     try:
         for spec, cls in zip(specs, classes):

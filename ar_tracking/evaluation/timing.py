@@ -77,4 +77,4 @@ def estimate_offset(truth_stamps_ns, truth_positions, estimate_stamps_ns, estima
     dof = max(len(residual) - 2, 1)
     sigma_s = np.sqrt((residual @ residual) / dof / max(velocity @ velocity, 1e-300))
     return TimingOffset(offset_ms=offset_s * 1e3, sigma_ms=float(sigma_s * 1e3), axis=axis,
-                        correlation=float(corr.max()), samples=int(len(t_eval)))
+                        correlation=float(min(corr.max(), 1.0)), samples=int(len(t_eval)))

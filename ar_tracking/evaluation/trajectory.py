@@ -79,8 +79,8 @@ class Trajectory:
 def _load_rows(path: Path, delimiter, min_cols: int) -> np.ndarray:
     try:
         rows = np.loadtxt(path, comments='#', delimiter=delimiter, ndmin=2)
-    except ValueError as exc:
-        raise TrajectoryError(f'{path}: not a numeric table ({exc})') from exc
+    except ValueError:
+        raise TrajectoryError(f'{path}: not a numeric table with the same number of columns on every row') from None
     if rows.size == 0:
         raise TrajectoryError(f'{path}: holds no poses')
     if rows.shape[1] < min_cols:

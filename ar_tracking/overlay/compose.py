@@ -7,7 +7,7 @@ from ar_tracking.camera import CameraModel
 from ar_tracking.geometry import transform_points
 from ar_tracking.overlay.draw import (
     AMBER, CYAN, GREEN, STATE_COLOURS, PanelLine, draw_alerts, draw_axes, draw_marker_outline, draw_measurement,
-    draw_panel, enhance_low_light, pose_lines, to_bgr,
+    draw_panel, enhance_low_light, pose_lines, put_text, to_bgr,
 )
 from ar_tracking.overlay.wireframe import draw_wireframe
 from ar_tracking.targets import TrackedTarget
@@ -55,8 +55,11 @@ def compose(frame: OverlayFrame, options: OverlayOptions = OverlayOptions()) -> 
         image = enhance_low_light(image)
     lines = []
     camera = frame.camera
+    placed = {t.name for t in frame.predicted}
     for target in frame.targets:
         if target.T_camera_target is None or target.state == 'lost':
+            if target.name in placed:
+                continue           # its line says it is placed by the fused pose instead
             lines.append(PanelLine(f'{target.name}  [{target.state}]', STATE_COLOURS.get(target.state, AMBER)))
             continue
         lines += pose_lines(target.name, target.T_camera_target, target.score, target.state, target.source)
@@ -67,6 +70,7 @@ def compose(frame: OverlayFrame, options: OverlayOptions = OverlayOptions()) -> 
             graph, T_target_model = frame.models[target.name]
             draw_wireframe(image, graph, camera, target.T_camera_target @ T_target_model, colour,
                            hidden_colour=AMBER if options.show_hidden_edges else None)
+            _label_at_origin(image, camera, target.T_camera_target, target.name, colour)
         elif target.size_m > 0 and target.T_camera_target[2, 3] > 0:
             corners = camera.project(marker_corners_camera(target.T_camera_target, target.size_m))
             draw_marker_outline(image, corners, f'{target.name}', colour)
@@ -74,8 +78,12 @@ def compose(frame: OverlayFrame, options: OverlayOptions = OverlayOptions()) -> 
     for target in frame.predicted:
         lines.append(PanelLine(f'{target.name}  [not seen: placed by {target.source}]', AMBER))
         if camera is not None and target.T_camera_target[2, 3] > 0:
-            corners = camera.project(marker_corners_camera(target.T_camera_target, target.size_m))
-            draw_marker_outline(image, corners, f'{target.name} ({target.source})', AMBER, dashed=True)
+            label = f'{target.name} ({target.source})'
+            if target.size_m > 0:
+                corners = camera.project(marker_corners_camera(target.T_camera_target, target.size_m))
+                draw_marker_outline(image, corners, label, AMBER, dashed=True)
+            else:
+                _label_at_origin(image, camera, target.T_camera_target, label, AMBER)
             draw_axes(image, camera, target.T_camera_target, options.axes_length_m, thickness=1)
     if camera is not None:
         for m in frame.measurements:
@@ -87,6 +95,11 @@ def compose(frame: OverlayFrame, options: OverlayOptions = OverlayOptions()) -> 
         alerts.append('no camera_info: poses shown as text only')
     draw_alerts(image, alerts)
     return image
+
+
+def _label_at_origin(image, camera: CameraModel, T_camera_frame: np.ndarray, text: str, colour) -> None:
+    if T_camera_frame[2, 3] > 0:
+        put_text(image, text, camera.project(T_camera_frame[:3, 3][None])[0] + np.array([8.0, -8.0]), colour)
 
 
 def relative_measurement(a: TrackedTarget, b: TrackedTarget) -> Measurement | None:

@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 
 from ar_tracking.errors import ArTrackingError
+from ar_tracking.markers.dictionaries import APRILTAG_FAMILIES, get_dictionary
 
 
 class TextureError(ArTrackingError):
@@ -61,22 +62,13 @@ class PlanarTexture:
 
 
 def aruco_dictionary(name: str):
-    """cv2.aruco dictionary from 'DICT_4X4_50', '4X4_50', 'APRILTAG_36h11', ... ."""
-    key = str(name).upper()
-    if not key.startswith('DICT_'):
+    """cv2.aruco dictionary from 'DICT_4X4_50', '4X4_50', 'APRILTAG_36h11', ...: the marker tracker's names."""
+    key = str(name)
+    if not key.upper().startswith('DICT_'):
         key = 'DICT_' + key
-    key = key.replace('APRILTAG_36H11', 'APRILTAG_36h11').replace('APRILTAG_25H9', 'APRILTAG_25h9') \
-        .replace('APRILTAG_16H5', 'APRILTAG_16h5').replace('APRILTAG_36H10', 'APRILTAG_36h10')
-    value = getattr(cv2.aruco, key, None)
-    if not isinstance(value, int):
-        known = sorted(k[5:] for k in dir(cv2.aruco) if k.startswith('DICT_'))
-        raise TextureError(f'unknown marker dictionary {name!r}; known: {", ".join(known)}')
-    return _dictionary(value)
-
-
-@lru_cache(maxsize=None)
-def _dictionary(value: int):
-    return cv2.aruco.getPredefinedDictionary(value)
+    key = 'DICT_' + key[5:].upper()
+    canonical = next((n for n in APRILTAG_FAMILIES if n.upper() == key), key)
+    return get_dictionary(canonical).cv_dictionary
 
 
 def marker_texture(dictionary: str, marker_id: int, size_m: float, margin_cells: float = 1.0,

@@ -16,6 +16,14 @@ def claim_ros_domain() -> int:
     """
     if _held:
         return int(os.environ['ROS_DOMAIN_ID'])
+    domain = claim_free_domain()
+    os.environ['ROS_DOMAIN_ID'] = str(domain)
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    return domain
+
+
+def claim_free_domain() -> int:
+    """A domain id no other process on this machine holds, locked for this process's lifetime."""
     lock_dir = os.path.join(tempfile.gettempdir(), 'ar_tracking_ros_domains')
     os.makedirs(lock_dir, exist_ok=True)
     start = os.getpid() % (_LAST - _FIRST + 1)
@@ -28,7 +36,5 @@ def claim_ros_domain() -> int:
             handle.close()
             continue
         _held.append(handle)
-        os.environ['ROS_DOMAIN_ID'] = str(domain)
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
         return domain
     raise RuntimeError(f'no free ROS domain id in {_FIRST}..{_LAST} (all locked in {lock_dir})')
