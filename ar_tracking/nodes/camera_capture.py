@@ -16,7 +16,7 @@ from ar_tracking.calibration.hil import HilModel
 from ar_tracking.camera.camera_info_url import resolve_camera_info_url
 from ar_tracking.camera.capture import ENCODINGS, SOURCE_KINDS, Capture, CaptureError, convert_frame, make_source
 from ar_tracking.camera.model import CameraModel, CameraModelError, load_camera_yaml, save_camera_yaml
-from ar_tracking.nodes.common import DiagnosedNode, declare, run_node
+from ar_tracking.nodes.common import BAD_INPUT_LOG_PERIOD_S, DiagnosedNode, declare, run_node
 from msg_adapters.camera_info import camera_info_to_model, model_to_camera_info, fill_set_camera_info_response
 from msg_adapters.errors import MessageError
 from msg_adapters.factory import rclpy_class
@@ -135,6 +135,11 @@ class CameraCaptureNode(DiagnosedNode):
     def _on_timer(self) -> None:
         frame = self.capture.poll()
         if frame is None:
+            if self.capture.state == 'reconnecting':
+                self.get_logger().warning(
+                    f"source {self.get_parameter('source').value!r} cannot be opened or stopped delivering; "
+                    f'retrying with backoff ({self.capture.reconnect_attempts} attempts so far)',
+                    throttle_duration_sec=BAD_INPUT_LOG_PERIOD_S)
             return
         stamp_ns = self.get_clock().now().nanoseconds
         image = convert_frame(frame, self.encoding)
