@@ -19,6 +19,9 @@ marker_tracker:
     corner_shrink_offset_px: 0.0   # subpix inward pull = offset + inverse / side_px, undone before the pose;
     corner_shrink_inverse_px2: 0.0 #   fit per camera (CornerShrink.fit); simulator: 0.058, 7.7, 0.068
     corner_shrink_sigma_px: 0.0
+    corner_floor_sigma_px: 0.0     # corner error the refinement's covariance leaves out: floor^2 I +
+    corner_scale_sigma_px: 0.0     #   (scale + scale_inverse / side_px)^2 radial; simulator, edges: 0.045,
+    corner_scale_inverse_px2: 0.0  #   0.02, 1.0 (see the README)
     flow_max_frames: 3
     sync_slop_ms: 0.0
     sync_max_wait_ms: 200.0

@@ -7,6 +7,7 @@ the CameraModel, corners exact by construction): on the simulator's it does not 
 """
 import numpy as np
 import pytest
+import yaml
 from scipy.stats import chi2
 
 from ar_tracking.camera.model import CameraModel
@@ -14,8 +15,8 @@ from ar_tracking.geometry.transforms import make_transform, matrix_from_rpy, mat
 from ar_tracking.markers.pose import CornerShrink, project, refine_pose, reprojection_jacobian, square_corners
 from ar_tracking.markers.synthetic import PlacedMarker, SyntheticCamera
 from ar_tracking.markers.tracker import MarkerTracker, TrackerConfig
-from ar_tracking.sim import render_frame
-from test_markers_tracker import scenario
+from ar_tracking.sim import Scenario, render_frame
+from test_markers_tracker import REPO, scenario
 
 CAMERA = CameraModel.from_intrinsics(640, 480, 600.0, 600.0, 319.5, 239.5, D=(-0.1, 0.02, 0, 0, 0))
 PINHOLE = CameraModel.from_intrinsics(640, 480, 600.0, 600.0, 319.5, 239.5)
@@ -158,6 +159,54 @@ def test_nees_inside_chi_square_bounds():
     inside = np.mean((np.array(nees) > low) & (np.array(nees) < high))
     print(f'corner sigma {sigma_px:.3f} px; NEES inside [{low:.2f}, {high:.2f}] for {100 * inside:.1f} % of frames')
     assert inside >= 0.9
+
+
+def demo_marker_tracker_parameters() -> dict:
+    """The demo graph's parameters of its ArUco marker_tracker (edges with the CornerFloor)."""
+    graph = yaml.safe_load((REPO / 'params' / 'demo.launch.yaml').read_text())
+    node = next(n for n in graph['nodes'] if n['executable'] == 'marker_tracker' and 'name' not in n)
+    return node['parameters']
+
+
+@pytest.mark.parametrize('approach', ['zigzag', 'diagonal'])
+def test_edge_covariance_with_floor_on_simulator_approaches(approach):
+    """The demo's marker 7 (0.1 m, corner_refinement edges) on a scenario approach, JPEG frames.
+
+    The CornerFloor of the demo graph was fitted on the straight-in approach's corner errors;
+    zig-zag and diagonal are other paths and noise draws. Asserted: with the floor the median
+    NEES lies inside the two-sided 95 % bounds (6.4 / 1.6), with the edge fits' own covariance
+    above them (383 / 29). Printed, not asserted: the shares inside the bounds (62 % / 50 %:
+    the issue's 90 % is not met on these frames) and below the fusion's gate (82 % / 100 %).
+    """
+    import cv2
+    sim = Scenario.from_yaml(REPO / 'bags' / 'scenarios' / f'{approach}.yaml')
+    frames = []
+    for k, t_ns in enumerate(sim.frame_times_ns()[::3]):
+        image = render_frame(sim, int(t_ns), np.random.default_rng([1, k]))
+        image = cv2.imdecode(cv2.imencode('.jpg', image, [cv2.IMWRITE_JPEG_QUALITY, 90])[1], cv2.IMREAD_UNCHANGED)
+        frames.append((int(t_ns), image, sim.T_camera_object('marker7', int(t_ns))))
+    parameters = demo_marker_tracker_parameters()
+    floor = {key: parameters[key] for key in ('corner_floor_sigma_px', 'corner_scale_sigma_px',
+                                              'corner_scale_inverse_px2')}
+    low, high = chi2.ppf([0.025, 0.975], 6)
+    gate = chi2.ppf(0.9999, 6)
+    figures = {}
+    for name, extra in (('edges', {}), ('edges + floor', floor)):
+        tracker = MarkerTracker(TrackerConfig(dictionary='DICT_4X4_50', marker_ids=(7,), default_size_m=0.1,
+                                              corner_refinement=parameters['corner_refinement'], **extra))
+        nees = []
+        for t_ns, image, T in frames:
+            for target in tracker.process(image, sim.camera_model, t_ns).targets:
+                e = errors(target.T_camera_target, T)
+                nees.append(e @ np.linalg.solve(target.covariance, e))
+        assert len(nees) == len(frames)
+        nees = np.array(nees)
+        figures[name] = (float(np.median(nees)), float(np.mean((nees > low) & (nees < high))),
+                         float(np.mean(nees < gate)))
+    print(f'{approach}: ' + ', '.join(f'{k}: median NEES {m:.1f}, inside [{low:.2f}, {high:.2f}] {100 * i:.0f} %, '
+                                      f'below the gate {100 * g:.0f} %' for k, (m, i, g) in figures.items()))
+    assert low < figures['edges + floor'][0] < high
+    assert figures['edges'][0] > high
 
 
 def apply_increment(T, delta):

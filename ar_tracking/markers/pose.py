@@ -366,3 +366,30 @@ class CornerShrink:
         (offset, inverse), *_ = np.linalg.lstsq(A, np.asarray(radial), rcond=None)
         left = np.asarray(radial) - A @ [offset, inverse]
         return cls(float(offset), float(inverse), float(np.sqrt(np.mean(left**2))))
+
+
+@dataclass
+class CornerFloor:
+    """What a corner refinement's own covariance leaves out, added to every marker's corners.
+
+    The edge fits measure their lines' noise, not the bias of the fitted edge on a blurred,
+    compressed image: on the simulator's frames their covariance claims ~0.01 px where the
+    corners are off by 0.03-0.06 px each, plus a radial error common to the four corners (a
+    scale, i.e. depth, error) that grows as the marker gets small (0.085 px at 17 px, 0.02 px
+    past 30 px). Hence ``floor_px^2 I`` plus ``(scale_px + scale_inverse_px2 / side)^2 u u^T``
+    (u: the eight radial unit components, as in ``CornerShrink``).
+    """
+    floor_px: float = 0.0
+    scale_px: float = 0.0
+    scale_inverse_px2: float = 0.0
+
+    @property
+    def active(self) -> bool:
+        return bool(self.floor_px or self.scale_px or self.scale_inverse_px2)
+
+    def covariance(self, corners: np.ndarray) -> np.ndarray:
+        """(8, 8) for one marker's corners (4, 2)."""
+        directions, side_px = CornerShrink.geometry(corners)
+        u = directions.reshape(-1)
+        scale = self.scale_px + self.scale_inverse_px2 / max(side_px, 1.0)
+        return self.floor_px**2 * np.eye(8) + scale**2 * np.outer(u, u)

@@ -14,8 +14,8 @@ from ar_tracking.markers.detect import Detection, as_gray, make_backend
 from ar_tracking.markers.dictionaries import resolve_dictionary
 from ar_tracking.markers.flow import CornerCarrier
 from ar_tracking.markers.maps import MarkerMap, TargetsConfig, load_targets_yaml, locate_map, single_marker
-from ar_tracking.markers.pose import (CornerNoise, CornerShrink, IdealPinhole, IppeBranches, pose_covariances,
-                                     refine_poses)
+from ar_tracking.markers.pose import (CornerFloor, CornerNoise, CornerShrink, IdealPinhole, IppeBranches,
+                                     pose_covariances, refine_poses)
 from ar_tracking.markers.tools import ToolTracker
 from ar_tracking.targets import TrackedTarget
 
@@ -63,6 +63,12 @@ class TrackerConfig:
     corner_shrink_offset_px: float = 0.0
     corner_shrink_inverse_px2: float = 0.0
     corner_shrink_sigma_px: float = 0.0
+    # Corner error the refinement's own covariance leaves out (every backend and refinement):
+    # floor^2 I + (scale + scale_inverse / side_px)^2 u u^T, see pose.CornerFloor. Fitted for
+    # 'edges' on the simulator's frames (0.045, 0.02, 1.0: params/demo.launch.yaml); off here.
+    corner_floor_sigma_px: float = 0.0
+    corner_scale_sigma_px: float = 0.0
+    corner_scale_inverse_px2: float = 0.0
     flow_max_frames: int = 3
 
     def validate(self) -> 'TrackerConfig':
@@ -117,6 +123,8 @@ class MarkerTracker:
         subpix = config.backend == 'aruco' and config.corner_refinement == 'subpix'
         self.shrink = CornerShrink(config.corner_shrink_offset_px, config.corner_shrink_inverse_px2,
                                    config.corner_shrink_sigma_px) if subpix else CornerShrink()
+        self.floor = CornerFloor(config.corner_floor_sigma_px, config.corner_scale_sigma_px,
+                                 config.corner_scale_inverse_px2)
         # Corner noise depends on the marker's scale in the image: pooled per target.
         self._noise: dict[str, CornerNoise] = {}
         self._branches: dict[str, IppeBranches] = {}
@@ -213,12 +221,12 @@ class MarkerTracker:
         return branches
 
     @staticmethod
-    def _corner_covariance(found: dict, inlier_ids: list, noise: CornerNoise, shrink_cov: dict) -> np.ndarray:
+    def _corner_covariance(found: dict, inlier_ids: list, noise: CornerNoise, added_cov: dict) -> np.ndarray:
         """Block-diagonal covariance of a target's inlier corners: what the edge fits measured
-        (corner_refinement 'edges'), else independent noise sigma^2 I plus what is left of the
-        subpix shrink after its correction."""
-        blocks = [noise.sigma_px**2 * np.eye(8) + shrink_cov.get(i, 0.0) if found[i].corner_covariance is None
-                  else found[i].corner_covariance for i in inlier_ids]
+        (corner_refinement 'edges'), else independent noise sigma^2 I; plus what is left of the
+        subpix shrink after its correction and the CornerFloor."""
+        blocks = [(noise.sigma_px**2 * np.eye(8) if found[i].corner_covariance is None
+                   else found[i].corner_covariance) + added_cov.get(i, 0.0) for i in inlier_ids]
         out = np.zeros((8 * len(blocks), 8 * len(blocks)))
         for k, block in enumerate(blocks):
             out[8 * k:8 * k + 8, 8 * k:8 * k + 8] = block
@@ -231,11 +239,13 @@ class MarkerTracker:
         # One undistortion call for every corner of the frame.
         ids = [(target, marker_id) for target, found in grouped for marker_id in found]
         ideal_all = pinhole.ideal(np.concatenate([found[i].corners_px for (_, found) in grouped for i in found]))
-        ideal, shrink_cov = {}, {}
+        ideal, added_cov = {}, {}
         for k, (target, marker_id) in enumerate(ids):
             corners = ideal_all[4 * k:4 * k + 4]
             if self.shrink.active:  # on the undistorted corners: the lens barely changes a 0.1-0.4 px pull
-                corners, shrink_cov[marker_id] = self.shrink.correct(corners)
+                corners, added_cov[marker_id] = self.shrink.correct(corners)
+            if self.floor.active:
+                added_cov[marker_id] = added_cov.get(marker_id, 0.0) + self.floor.covariance(corners)
             ideal.setdefault(target.name, {})[marker_id] = corners
         located = []
         for target, found in grouped:
@@ -257,7 +267,7 @@ class MarkerTracker:
                                            pinhole.K)
             for (target, found, where, noise, _, _), r in zip(batch, residuals):
                 noise.update(r)
-            covariances = pose_covariances(J, np.stack([self._corner_covariance(e[1], e[2].inlier_ids, e[3], shrink_cov)
+            covariances = pose_covariances(J, np.stack([self._corner_covariance(e[1], e[2].inlier_ids, e[3], added_cov)
                                                         for e in batch]))
             for (target, found, where, noise, _, _), T_k, r, cov in zip(batch, T, residuals, covariances):
                 tracked.append(TrackedTarget(

@@ -103,6 +103,15 @@ class MarkerTrackerNode(DiagnosedNode):
                                            'What the shrink correction leaves: radial corner error common to '
                                            'a marker, added to the covariance (px)', low=0.0, high=5.0,
                                            read_only=True),
+            corner_floor_sigma_px=declare(self, 'corner_floor_sigma_px', d.corner_floor_sigma_px,
+                                          'Independent corner error the refinement\'s covariance leaves out, '
+                                          'added to every corner (px), 0: off', low=0.0, high=5.0, read_only=True),
+            corner_scale_sigma_px=declare(self, 'corner_scale_sigma_px', d.corner_scale_sigma_px,
+                                          'Radial corner error common to a marker (a scale error), constant part '
+                                          '(px), 0: off', low=0.0, high=5.0, read_only=True),
+            corner_scale_inverse_px2=declare(self, 'corner_scale_inverse_px2', d.corner_scale_inverse_px2,
+                                             'Radial corner error common to a marker, part over the marker side '
+                                             '(px^2), 0: off', low=0.0, high=500.0, read_only=True),
             flow_max_frames=declare(self, 'flow_max_frames', d.flow_max_frames,
                                     'Frames a lost marker is carried by optical flow (0: off)', low=0, high=30,
                                     read_only=True),
