@@ -103,6 +103,9 @@ def main():
         detect_s, found, scenes = detection_trials(subject, detector, background)
         print(f'detection of {subject.name} over the full range: median {detect_s:.3f} s CPU per image (target '
               f'<= 0.3 s); {found}/{len(scenes)} found within 1 % of the distance')
+        thorough_s, thorough_found, _ = detection_trials(subject, Detector(subject, CAMERA, shape, effort='thorough'),
+                                                         background)
+        print(f'  effort thorough (as in the demo): median {thorough_s:.3f} s CPU, {thorough_found}/{len(scenes)} found')
 
     # Baseline (on the last subject, the box): matchTemplate of each trained view's edge template on the Canny
     # image at 10-degree roll steps and 6 scales over 0.8-2.5 m, i.e. the same pose range searched exhaustively.

@@ -30,7 +30,9 @@ nodes:
       latitude_deg: [-35.0, 35.0]
       roll_deg: [-30.0, 30.0]
       distance_m: [0.45, 1.8]
-      # A detection takes 0.3-0.7 s: one attempt in 30 frames (2 s) keeps such frames under 5 % of the stream.
+      # The tool is re-detected near the camera (0.75-0.8 m) after the outage: the thorough search finds it
+      # there, the fast one does not. One attempt in 30 frames (2 s) keeps such frames under 5 % of the stream.
+      detect_effort: thorough
       detect_every_n_frames: 30
       image_transport: compressed
   - executable: imu_ekf

@@ -5,7 +5,8 @@ import trimesh
 
 from ar_tracking.camera.model import CameraModel
 from ar_tracking.geometry.transforms import make_transform, matrix_from_rpy
-from ar_tracking.markerless.detect import DetectionError, Detector, PoseRange, train
+from ar_tracking.markerless.detect import (DetectionError, Detector, PoseRange, _best_per_place, _shifted_responses,
+                                           train)
 from ar_tracking.markerless.model import load_object_model
 from ar_tracking.markerless.refine import edge_pyramid
 from ar_tracking.markerless.scenes import Lighting, SceneObject, box_mesh, render_frame, textured_background
@@ -20,14 +21,15 @@ def box(tmp_path_factory):
     return load_object_model(path, units='m')
 
 
-def test_detects_within_a_narrow_range_under_a_lighting_change(box, tmp_path):
+@pytest.mark.parametrize('effort', ['fast', 'thorough'])
+def test_detects_within_a_narrow_range_under_a_lighting_change(box, tmp_path, effort):
     pose_range = PoseRange(longitude_deg=(-10, 10), latitude_deg=(-10, 10), distance_m=(0.9, 1.2),
                            reference_rpy_deg=(30, 30, 10), view_step_deg=10)
     shape = train(box, CAMERA, pose_range, cache_dir=tmp_path, progress=False)
     assert len(list(tmp_path.glob('box-*.npz'))) == 1
     again = train(box, CAMERA, pose_range, cache_dir=tmp_path, progress=False)
     assert [v.angles_deg for v in again.views] == [v.angles_deg for v in shape.views]
-    detector = Detector(box, CAMERA, again)
+    detector = Detector(box, CAMERA, again, effort=effort)
     T = make_transform(matrix_from_rpy(*np.radians([31, 29, 11])), [0.05, -0.03, 1.05])
     frame = render_frame(CAMERA, [SceneObject(*box_mesh([0.2, 0.15, 0.1]), T)], textured_background(CAMERA),
                          Lighting(gain=0.9, gamma=1.3), rng=np.random.default_rng(3))
@@ -55,3 +57,32 @@ def test_range_that_sees_nothing(tmp_path):
     leaf = load_object_model(path, units='m', reference_point=[0, 0, 0], require_closed=False)
     with pytest.raises(DetectionError, match='no view of the pose range shows the model'):
         train(leaf, CAMERA, PoseRange(longitude_deg=(-20, 20), latitude_deg=(-20, 20)), progress=False)
+
+
+def test_unknown_effort_is_refused(box):
+    shape = train(box, CAMERA, PoseRange(longitude_deg=(0, 0), latitude_deg=(0, 0), distance_m=(1.0, 1.0)),
+                  progress=False)
+    with pytest.raises(DetectionError, match="effort 'greedy' is not one of"):
+        Detector(box, CAMERA, shape, effort='greedy')
+
+
+@pytest.mark.parametrize('step', [2, 3])
+def test_shifted_responses_equal_direct_indexing(step):
+    rng = np.random.default_rng(step)
+    response = rng.random((8, 23, 31)).astype(np.float32)
+    pad = 5
+    keys = np.column_stack([rng.integers(0, 8, 60), rng.integers(0, 2 * pad + 1, 60), rng.integers(0, 2 * pad + 1, 60)])
+    ys, xs = np.mgrid[0:23:step, 0:31:step]
+    padded = np.pad(response, ((0, 0), (pad, pad), (pad, pad)))
+    direct = padded[keys[:, 0, None], keys[:, 1, None] + ys.reshape(-1), keys[:, 2, None] + xs.reshape(-1)]
+    np.testing.assert_array_equal(_shifted_responses(response, keys, pad, ys.shape, step), direct)
+
+
+@pytest.mark.parametrize('scores, pixels, per_place, chosen', [
+    # Two cells (PLACE_RADIUS_PX = 40): the best two of the first, the only one of the second.
+    ([0.9, 0.8, 0.7, 0.95], [[1, 1], [10, 10], [39, 0], [41, 0]], 2, [0, 1, 3]),
+    ([0.9, 0.8, 0.7, 0.95], [[1, 1], [10, 10], [39, 0], [41, 0]], 1, [0, 3]),
+    ([0.5, 0.6, 0.7], [[0, 0], [0, 50], [50, 0]], 1, [0, 1, 2]),
+])
+def test_best_per_place(scores, pixels, per_place, chosen):
+    assert sorted(_best_per_place(np.array(scores), np.array(pixels, float), per_place)) == chosen

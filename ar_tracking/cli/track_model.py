@@ -27,6 +27,8 @@ def add_arguments(parser) -> None:
     parser.add_argument('--min-score', type=float, default=0.5, help='score under which an object is re-detected')
     parser.add_argument('--detect-min-score', type=float, default=0.75,
                         help='score a detection must reach to be believed (no prior backs it)')
+    parser.add_argument('--detect-effort', choices=('fast', 'thorough'), default='fast',
+                        help='detection effort: fast, or thorough (2-3x slower, finds more near the camera)')
     parser.add_argument('--distance-m', type=float, nargs=2, default=(0.8, 2.5), help='detection distance range')
     parser.add_argument('--reference-rpy-deg', type=float, nargs=3, default=(0.0, 0.0, 0.0),
                         help='detection: model orientation at the range centre')
@@ -93,8 +95,8 @@ def run(args) -> int:
     trackers = []
     for model in models:
         shape = train(model, camera, pose_range, args.cache_dir)
-        trackers.append(ObjectTracker(model, camera, Detector(model, camera, shape, args.detect_min_score),
-                                      args.min_score))
+        detector = Detector(model, camera, shape, args.detect_min_score, effort=args.detect_effort)
+        trackers.append(ObjectTracker(model, camera, detector, args.min_score))
     if args.init_pose != 'auto':
         for tracker, T in zip(trackers, read_init_poses(args.init_pose, len(trackers))):
             tracker.init_pose(T)

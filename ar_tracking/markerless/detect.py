@@ -15,7 +15,10 @@ grey-level change. Each distance step runs on the pyramid level that keeps its t
 ~7 px in radius, all templates of a level in one sparse matrix product. The best coarse
 matches are scored again one level finer (tighter spread, a third of a step either way in
 roll and distance, nearby positions); the best of those become 6-DoF poses, are refined by
-``refine.refine_pose`` and must stay inside the pose range.
+``refine.refine_pose`` and must stay inside the pose range. Everything that does not depend
+on the image (the finer check's points of every template as offsets into flattened response
+maps) is built once per detector, so the finer checks are table look-ups; ``SearchEffort``
+sets the grid step and how many matches are checked and refined.
 """
 import hashlib
 import json
@@ -36,7 +39,7 @@ CACHE_VERSION = 3
 N_BINS = 8
 # Template radius (pixels) wanted at the pyramid level the coarse search runs on.
 SEARCH_RADIUS_PX = 7.0
-# Spread of the orientation maps (pixels at the search level); the search grid steps by this.
+# Spread of the orientation maps (pixels at the search level): a template point finds its edge within it.
 SPREAD_PX = 2
 # Gradient magnitude (grey levels per pixel) an image point needs to vote, at most (see VOTE_PERCENTILE).
 VOTE_GRADIENT = 15.0
@@ -44,23 +47,44 @@ MIN_VOTE_GRADIENT = 5.0
 # Percentile of the gradient magnitudes that sets the vote threshold between those two.
 VOTE_PERCENTILE = 60
 MAX_POINTS = 32
-# Coarse matches scored again one level finer, and how far (finer-level px) around each.
-VERIFY_COUNT = 300
+# How far (finer-level px) around each coarse match the finer check looks.
 # Coarse positions kept per template: near the object many tie.
 POSITIONS_PER_TEMPLATE = 4
 # Fraction of a template-sized window that must hold voting edges for the window to be searched.
 MIN_EDGE_DENSITY = 0.1
 VERIFY_SHIFT_PX = 3
-# Besides the best matches, the best VERIFY_PER_PLACE coarse matches of every PLACE_RADIUS_PX cell are verified,
-# and up to EXTRA_CANDIDATES candidates from cells the best ones missed are refined.
-VERIFY_PER_PLACE = 3
-EXTRA_CANDIDATES = 6
 TEMPLATES_PER_POSITION = 2
 PLACE_RADIUS_PX = 40.0
 
 
 class DetectionError(ArTrackingError):
     """A pose range or model that cannot be searched, naming the file and the reason."""
+
+
+@dataclass(frozen=True)
+class SearchEffort:
+    """How hard detection looks (HALCON's greediness, the other way round).
+
+    ``grid_step_px``: step of the coarse search grid at the search level (a match is at most
+    step/2 px off a grid point; the spread is 2). The best ``verify_count`` coarse matches and
+    the best ``verify_per_place`` of every PLACE_RADIUS_PX cell are checked one level finer;
+    ``max_candidates`` distinct poses plus ``extra_candidates`` from cells the best missed are
+    refined with ``quick_schedule``.
+    """
+    grid_step_px: int
+    verify_count: int
+    verify_per_place: int
+    max_candidates: int
+    extra_candidates: int
+    quick_schedule: tuple
+
+
+# 'fast' meets 0.3 s over +-30 deg / full roll / 0.8-2.5 m (bench/bench_markerless.py); 'thorough' is the
+# round-2 search, 2-3x slower, which the demo's tool (re-detected near the camera) needs.
+EFFORTS = {
+    'fast': SearchEffort(3, 150, 2, 12, 4, ((2, 6, 4), (2, 3), (1, 3))),
+    'thorough': SearchEffort(2, 300, 3, 15, 6, ((2, 6, 4), (2, 4), (2, 3), (1, 4), (1, 3))),
+}
 
 
 @dataclass
@@ -214,33 +238,111 @@ def _place(pixel) -> tuple:
     return int(pixel[0] // PLACE_RADIUS_PX), int(pixel[1] // PLACE_RADIUS_PX)
 
 
-def _best_per_place(found: list, per_place: int) -> list:
-    """Indices of the best ``per_place`` coarse matches of every place; ``found`` rows are
-    (score, level, x, y, ...) at their level, best first."""
-    taken, out = {}, []
-    for i, f in enumerate(found):
-        cell = _place(((f[2] + 0.5) * 2 ** f[1], (f[3] + 0.5) * 2 ** f[1]))
-        if taken.get(cell, 0) < per_place:
-            taken[cell] = taken.get(cell, 0) + 1
-            out.append(i)
+def _best_per_place(score: np.ndarray, pixels: np.ndarray, per_place: int) -> np.ndarray:
+    """Indices of the best ``per_place`` matches of every place (full-resolution ``pixels`` (E, 2))."""
+    cells = (pixels // PLACE_RADIUS_PX).astype(np.int64)
+    cell = cells[:, 0] * 100003 + cells[:, 1]
+    order = np.lexsort((-score, cell))
+    sorted_cell = cell[order]
+    first = np.r_[0, np.nonzero(np.diff(sorted_cell))[0] + 1]
+    rank = np.arange(len(order)) - np.repeat(first, np.diff(np.r_[first, len(order)]))
+    return order[rank < per_place]
+
+
+def _shifted_responses(response: np.ndarray, keys: np.ndarray, pad: int, grid_shape: tuple,
+                       step: int) -> np.ndarray:
+    """(K, h*w): row k = response map keys[k, 0] shifted by keys[k, 1:] (padded), on a grid of ``step``.
+
+    On a grid of step s every shift is one contiguous block of one of the s^2 phase images:
+    block copies instead of a (K, h*w) index array.
+    """
+    _, H, W = response.shape
+    h, w = grid_shape
+    padded = np.zeros((N_BINS, H + 2 * pad + step, W + 2 * pad + step), np.float32)
+    padded[:, pad:pad + H, pad:pad + W] = response
+    out = np.empty((len(keys), h, w), np.float32)
+    for py in range(step):
+        for px in range(step):
+            group = np.nonzero((keys[:, 1] % step == py) & (keys[:, 2] % step == px))[0]
+            if group.size:
+                phase = np.ascontiguousarray(padded[:, py::step, px::step])
+                windows = np.lib.stride_tricks.sliding_window_view(phase, (h, w), axis=(1, 2))
+                out[group] = windows[keys[group, 0], keys[group, 1] // step, keys[group, 2] // step]
+    return out.reshape(len(keys), h * w)
+
+
+def _best_shifted_mean(flat: np.ndarray, index: np.ndarray, width: int, radius: int) -> np.ndarray:
+    """Mean of ``flat[index]`` over the last axis for every shift within +-radius pixels (row width
+    ``width``): shape index.shape[:-1] + ((2 radius + 1)^2,), shifts row-major from (-radius, -radius)."""
+    side = 2 * radius + 1
+    out = np.empty(index.shape[:-1] + (side * side,), np.float32)
+    for k in range(side * side):
+        dy, dx = divmod(k, side)
+        out[..., k] = flat[index + ((dy - radius) * width + dx - radius)].mean(axis=-1)
     return out
+
+
+def _padded_flat(response: np.ndarray, pad: int) -> tuple:
+    """The response maps zero-padded by ``pad`` and flattened, with the padded (H, W)."""
+    n, H, W = response.shape
+    padded = np.zeros((n, H + 2 * pad, W + 2 * pad), np.float32)
+    padded[:, pad:pad + H, pad:pad + W] = response
+    return padded.reshape(-1), padded.shape[1:]
 
 
 class Detector:
     """Searches one trained model in whole images."""
 
     def __init__(self, model: ObjectModel, camera: CameraModel, shape: ShapeModel, min_score: float = 0.5,
-                 coarse_min_score: float = 0.6, max_candidates: int = 15):
+                 coarse_min_score: float = 0.6, effort: str = 'fast'):
+        if effort not in EFFORTS:
+            raise DetectionError(f'{model.path}: detection effort {effort!r} is not one of {sorted(EFFORTS)}')
         self.model, self.camera, self.shape = model, camera, shape
         self.min_score = min_score
         self.coarse_min_score = coarse_min_score
-        self.max_candidates = max_candidates
+        self.effort = EFFORTS[effort]
         self._templates = self._build_templates()
         self._sparse = {level: self._sparse_level(templates) for level, templates in self._templates.items()}
-        # The finer check's points per view: 2 * MAX_POINTS of the trained edge points.
-        keep = [np.linspace(0, len(v.offsets_px) - 1, 2 * MAX_POINTS).astype(int) for v in shape.views]
-        self._fine_offsets = np.stack([v.offsets_px[k] for v, k in zip(shape.views, keep)])
-        self._fine_orientation = np.stack([v.orientation[k] for v, k in zip(shape.views, keep)])
+        self._fine = {level: self._fine_level(level, templates) for level, templates in self._templates.items()}
+        self._flat_cache = {}
+        # Zero margin of the finer response maps: no finer-check point or shift falls outside them.
+        self._fine_pad = 1 + VERIFY_SHIFT_PX + max(int(max(np.abs(f[0]).max(), np.abs(f[1]).max()))
+                                                   for f in self._fine.values())
+
+    def _fine_level(self, level: int, templates: list) -> tuple:
+        """Each template of a level one pyramid level finer, with a third of a step either way in roll and
+        distance (9 variants, the template itself in the middle): integer point offsets (T, 9, N) from the
+        finer level's pixel of the coarse position, orientation bins, and each variant's roll and distance.
+
+        None of it depends on the image, so the finer checks are table look-ups.
+        """
+        fine = max(level - 1, 0)
+        step = 2 ** (level - fine)
+        thirds = np.array([-1.0, 0.0, 1.0]) / 3
+        params = np.array([t[2:] for t in templates], float)          # view, roll, d, roll step, ratio
+        rolls = (params[:, 1:2] + params[:, 3:4] * thirds[None, :])[:, None, :].repeat(3, axis=1).reshape(-1, 9)
+        dists = (params[:, 2:3] * params[:, 4:5] ** thirds[None, :])[:, :, None].repeat(3, axis=2).reshape(-1, 9)
+        views = params[:, 0].astype(int)
+        keep = [np.linspace(0, len(v.offsets_px) - 1, 2 * MAX_POINTS).astype(int) for v in self.shape.views]
+        points = np.stack([v.offsets_px[k] for v, k in zip(self.shape.views, keep)])[views]     # (T, N, 2)
+        orient = np.stack([v.orientation[k] for v, k in zip(self.shape.views, keep)])[views]     # (T, N)
+        scale = self.shape.distance_m / dists / 2 ** fine                                        # (T, 9)
+        c, sn = np.cos(rolls)[..., None], np.sin(rolls)[..., None]
+        # The coarse pixel x maps to step * x + (step - 1) / 2 at the finer level.
+        centre = 0.5 * (step - 1)
+        x = (points[:, None, :, 0] * c - points[:, None, :, 1] * sn) * scale[..., None] + centre
+        y = (points[:, None, :, 0] * sn + points[:, None, :, 1] * c) * scale[..., None] + centre
+        bins = (np.mod(orient[:, None, :] + rolls[..., None], np.pi) / np.pi * N_BINS).astype(np.int64) % N_BINS
+        return np.rint(x).astype(np.int64), np.rint(y).astype(np.int64), bins, rolls, dists, fine, step
+
+    def _flat_offsets(self, level: int, padded_shape: tuple, pad: int) -> np.ndarray:
+        """The level's finer-check points as offsets into flattened padded response maps, (T, 9, N)."""
+        key = (level, padded_shape, pad)
+        if key not in self._flat_cache:
+            x, y, bins, *_ = self._fine[level]
+            Hp, Wp = padded_shape
+            self._flat_cache[key] = bins * (Hp * Wp) + (y + pad) * Wp + x + pad
+        return self._flat_cache[key]
 
     @staticmethod
     def _sparse_level(templates):
@@ -301,49 +403,56 @@ class Detector:
 
     def candidates(self, pyramid: list) -> list:
         """Coarse matches as 6-DoF poses, best first."""
-        found = []   # per level: (coarse score, x, y, template index) arrays
+        fine_responses = {}
+        found = []   # per level: (finer score, full-resolution pixel, level, template, position at the finer level)
         for level, (keys, rows, params, pad) in self._sparse.items():
             response = _orientation_responses(pyramid[level])
             _, H, W = response.shape
-            padded = np.zeros((N_BINS, H + 2 * pad, W + 2 * pad), np.float32)
-            padded[:, pad:pad + H, pad:pad + W] = response
-            Wp = W + 2 * pad
-            ys, xs = np.mgrid[0:H:SPREAD_PX, 0:W:SPREAD_PX]
+            ys, xs = np.mgrid[0:H:self.effort.grid_step_px, 0:W:self.effort.grid_step_px]
             # Only where edges are dense enough for a template to land: most of the image is background.
             radius = int(SEARCH_RADIUS_PX)
             density = cv2.blur((response.max(axis=0) > 0.9).astype(np.float32), (2 * radius + 1, 2 * radius + 1))
-            busy = density[ys, xs] >= MIN_EDGE_DENSITY
-            ys, xs = ys[busy], xs[busy]
-            if xs.size == 0:
+            busy = (density[ys, xs] >= MIN_EDGE_DENSITY).reshape(-1)
+            if not busy.any():
                 continue
-            base = (ys * Wp + xs).reshape(-1)
-            flat_keys = keys[:, 0] * (H + 2 * pad) * Wp + keys[:, 1] * Wp + keys[:, 2]
-            shifted = padded.reshape(-1)[flat_keys[:, None] + base[None, :]]
-            scores = rows @ shifted
+            scores = rows @ _shifted_responses(response, keys, pad, ys.shape, self.effort.grid_step_px)
+            scores[:, ~busy] = 0
+            xs, ys = xs.reshape(-1), ys.reshape(-1)
+            n_t, n_p = scores.shape
             # Near the object the coarse scores saturate: keep a few positions per template, not just one.
-            k = min(POSITIONS_PER_TEMPLATE, scores.shape[1])
-            best = np.argpartition(-scores, k - 1, axis=1)[:, :k]
-            top = np.take_along_axis(scores, best, axis=1)
-            t, j = np.nonzero(top >= self.coarse_min_score)
+            k = min(POSITIONS_PER_TEMPLATE, n_p)
+            best = np.argpartition(scores, n_p - k, axis=1)[:, n_p - k:]
+            t, j = np.nonzero(np.take_along_axis(scores, best, axis=1) >= self.coarse_min_score)
             position = best[t, j]
             # Clutter elsewhere can take every template's best positions: each position also keeps its
             # own best templates, so the object is among the matches wherever it is.
-            m = min(TEMPLATES_PER_POSITION, scores.shape[0])
-            own = np.argpartition(-scores, m - 1, axis=0)[:m]
-            t2, p2 = own.reshape(-1), np.tile(np.arange(scores.shape[1]), m)
+            m = min(TEMPLATES_PER_POSITION, n_t)
+            own = np.argpartition(np.ascontiguousarray(scores.T), n_t - m, axis=1)[:, n_t - m:]
+            p2, t2 = np.repeat(np.arange(n_p), m), own.reshape(-1)
             keep = scores[t2, p2] >= self.coarse_min_score
-            pairs = np.unique(np.concatenate([t * scores.shape[1] + position,
-                                              t2[keep] * scores.shape[1] + p2[keep]]))
-            t, position = pairs // scores.shape[1], pairs % scores.shape[1]
-            fine = self._rank_finer(pyramid[max(level - 1, 0)], 2 ** min(level, 1), params[t],
-                                    xs.reshape(-1)[position], ys.reshape(-1)[position], max(level - 1, 0))
-            found += [(f, level, int(x), int(y), int(params[i, 0])) + tuple(params[i, 1:]) for f, x, y, i in
-                      zip(fine, xs.reshape(-1)[position], ys.reshape(-1)[position], t)]
-        found.sort(key=lambda f: -f[0])
+            pairs = np.unique(np.concatenate([t * n_p + position, t2[keep] * n_p + p2[keep]]))
+            t, position = pairs // n_p, pairs % n_p
+            *_, fine, step = self._fine[level]
+            if fine not in fine_responses:
+                fine_responses[fine] = _padded_flat(_orientation_responses(pyramid[fine], spread_px=1), self._fine_pad)
+            flat, padded_shape = fine_responses[fine]
+            offsets = self._flat_offsets(level, padded_shape, self._fine_pad)
+            base = step * (ys[position] * padded_shape[1] + xs[position])
+            score = _best_shifted_mean(flat, offsets[t, 4] + base[:, None], padded_shape[1], 1).max(axis=1)
+            pixels = (np.column_stack([xs[position], ys[position]]) + 0.5) * 2 ** level
+            found.append((score, pixels, np.full(len(t), level), t, base))
+        if not found:
+            return []
+        score, pixels, levels, templates, bases = (np.concatenate(c) for c in zip(*found))
         # Dense clutter (a marker map) makes every template score high there and can take every slot: the
         # best matches are joined by the best of each other place, so the object elsewhere is tried too.
-        chosen = set(range(min(VERIFY_COUNT, len(found)))) | set(_best_per_place(found, VERIFY_PER_PLACE))
-        verified = self._verify(pyramid, [found[i] for i in sorted(chosen)])
+        order = np.argsort(-score, kind='stable')
+        chosen = np.union1d(order[:self.effort.verify_count],
+                            _best_per_place(score, pixels, self.effort.verify_per_place))
+        verified = []
+        for level in np.unique(levels[chosen]):
+            rows_ = chosen[levels[chosen] == level]
+            verified += self._verify(int(level), fine_responses, templates[rows_], bases[rows_])
         verified.sort(key=lambda f: -f[0])
         out, places = [], set()
         for score, u, view_index, roll, d in verified:
@@ -353,79 +462,42 @@ class Detector:
                 continue
             out.append(Candidate(score, T))
             places.add(_place(u))
-            if len(out) >= self.max_candidates:
+            if len(out) >= self.effort.max_candidates:
                 break
         for score, u, view_index, roll, d in verified:
-            if len(out) >= self.max_candidates + EXTRA_CANDIDATES:
+            if len(out) >= self.effort.max_candidates + self.effort.extra_candidates:
                 break
             if _place(u) not in places:
                 out.append(Candidate(score, self._pose(u, view_index, roll, d)))
                 places.add(_place(u))
         return out
 
-    def _rank_finer(self, edge: EdgeImage, step: int, params: np.ndarray, x: np.ndarray, y: np.ndarray,
-                    fine: int) -> np.ndarray:
-        """Scores of coarse matches one level finer (spread 1, best of +-1 px), all at once.
-
-        ``params`` (E, 5): view, roll, distance, roll step, distance ratio of each match's
-        template; (x, y) its coarse-level position, ``step`` finer pixels per coarse pixel.
-        """
-        if len(params) == 0:
-            return np.zeros(0)
-        response = _orientation_responses(edge, spread_px=1)
-        _, H, W = response.shape
-        views = params[:, 0].astype(int)
-        points, orient = self._fine_offsets[views], self._fine_orientation[views]     # (E, N, 2), (E, N)
-        roll = params[:, 1:2]
-        scale = (self.shape.distance_m / params[:, 2] / 2 ** fine)[:, None]
-        cx = (x + 0.5) * step - 0.5
-        cy = (y + 0.5) * step - 0.5
-        c, sn = np.cos(roll), np.sin(roll)
-        qx = np.rint((points[..., 0] * c - points[..., 1] * sn) * scale + cx[:, None]).astype(np.int64)
-        qy = np.rint((points[..., 0] * sn + points[..., 1] * c) * scale + cy[:, None]).astype(np.int64)
-        bins = (np.mod(orient + roll, np.pi) / np.pi * N_BINS).astype(np.int64) % N_BINS
-        best = np.zeros(len(params))
-        for dy in (-1, 0, 1):
-            for dx in (-1, 0, 1):
-                best = np.maximum(best, response[bins, np.clip(qy + dy, 0, H - 1), np.clip(qx + dx, 0, W - 1)]
-                                  .mean(axis=1))
-        return best
-
-    def _verify(self, pyramid, found: list) -> list:
-        """Score coarse matches again one level finer, with a tighter spread, nearby positions and rolls.
+    def _verify(self, level: int, fine_responses: dict, templates: np.ndarray, bases: np.ndarray) -> list:
+        """Score coarse matches of one level again one level finer, with a tighter spread, nearby positions
+        (+-VERIFY_SHIFT_PX) and a third of a step either way in roll and distance.
 
         The coarse level only says where something of the right size and orientations is;
         at twice the template size the shape itself must agree. Returns (score, full-resolution
         pixel, view, roll, distance) per match.
         """
-        responses = {}
+        *_, rolls, dists, fine, step = self._fine[level]
+        flat, padded_shape = fine_responses[fine]
+        Wp = padded_shape[1]
+        offsets = self._flat_offsets(level, padded_shape, self._fine_pad)
         out = []
-        offsets = np.arange(-VERIFY_SHIFT_PX, VERIFY_SHIFT_PX + 1)
-        dy, dx = (g.reshape(-1) for g in np.meshgrid(offsets, offsets, indexing='ij'))
-        thirds = np.array([-1.0, 0.0, 1.0]) / 3
-        for _, level, x, y, view_index, roll, d, roll_step, ratio in found:
-            fine = max(level - 1, 0)
-            if fine not in responses:
-                responses[fine] = _orientation_responses(pyramid[fine], spread_px=1)
-            response = responses[fine]
-            _, H, W = response.shape
-            view = self.shape.views[view_index]
-            keep = np.linspace(0, len(view.offsets_px) - 1, min(2 * MAX_POINTS, len(view.offsets_px))).astype(int)
-            # Level pixel (x, y) to the finer level's pixel coordinates.
-            cx, cy = (x + 0.5) * 2 ** (level - fine) - 0.5, (y + 0.5) * 2 ** (level - fine) - 0.5
-            # A third of a step either way in roll and in distance, all at once: (C, N, 2) template points.
-            rolls, dists = (g.reshape(-1) for g in np.meshgrid(roll + roll_step * thirds, d * ratio ** thirds))
-            c, sn = np.cos(rolls)[:, None], np.sin(rolls)[:, None]
-            p = view.offsets_px[keep][None] * (self.shape.distance_m / dists / 2 ** fine)[:, None, None]
-            qx = np.rint(p[..., 0] * c - p[..., 1] * sn + cx).astype(np.int64)
-            qy = np.rint(p[..., 0] * sn + p[..., 1] * c + cy).astype(np.int64)
-            bins = (np.mod(view.orientation[keep][None] + rolls[:, None], np.pi) / np.pi * N_BINS).astype(np.int64)
-            xs = np.clip(qx[:, None, :] + dx[None, :, None], 0, W - 1)
-            ys = np.clip(qy[:, None, :] + dy[None, :, None], 0, H - 1)
-            score = response[bins[:, None, :] % N_BINS, ys, xs].mean(axis=2)
-            combo, shift = np.unravel_index(int(np.argmax(score)), score.shape)
-            u = (np.array([cx + dx[shift], cy + dy[shift]], float) + 0.5) * 2 ** fine - 0.5
-            out.append((float(score[combo, shift]), u, view_index, float(rolls[combo]), float(dists[combo])))
+        for chunk in range(0, len(templates), 128):
+            t, base = templates[chunk:chunk + 128], bases[chunk:chunk + 128]
+            score = _best_shifted_mean(flat, offsets[t] + base[:, None, None], Wp, VERIFY_SHIFT_PX)   # (M, 9, S)
+            best = score.reshape(len(t), -1).argmax(axis=1)
+            combo, shift = np.unravel_index(best, score.shape[1:])
+            side = 2 * VERIFY_SHIFT_PX + 1
+            dy, dx = shift // side - VERIFY_SHIFT_PX, shift % side - VERIFY_SHIFT_PX
+            # Finer-level pixel of the match: step * coarse + (step - 1) / 2, moved by the best shift.
+            for i in range(len(t)):
+                cy, cx = divmod(int(base[i]) // step, Wp)
+                u = (np.array([step * cx + dx[i], step * cy + dy[i]], float) + 0.5 * step) * 2 ** fine - 0.5
+                out.append((float(score[i].reshape(-1)[best[i]]), u, int(self._sparse[level][2][t[i], 0]),
+                            float(rolls[t[i], combo[i]]), float(dists[t[i], combo[i]])))
         return out
 
     def _in_range(self, T_camera_model: np.ndarray) -> bool:
@@ -464,7 +536,7 @@ class Detector:
         quick = []
         for candidate in self.candidates(pyramid):
             result = refine_pose(self.model, self.camera, pyramid, candidate.T_camera_model,
-                                 schedule=((2, 6, 4), (2, 4), (2, 3), (1, 4), (1, 3)), iterations=6, max_samples=200)
+                                 schedule=self.effort.quick_schedule, iterations=6, max_samples=200)
             if result is not None and self._in_range(result.T_camera_model):
                 quick.append(result)
         quick.sort(key=lambda r: -r.score * r.n_samples)

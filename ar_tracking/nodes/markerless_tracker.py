@@ -54,6 +54,9 @@ class MarkerlessTrackerNode(DiagnosedNode):
         self.detect_min_score = declare(self, 'detect_min_score', 0.75, 'Score a detection must reach to be '
                                         'believed (stricter than min_score: no prior backs it)', low=0.0,
                                         high=1.0, read_only=True)
+        self.detect_effort = declare(self, 'detect_effort', 'fast', 'Detection effort: fast (0.3 s over the '
+                                     'default range) or thorough (2-3x slower, finds more near the camera)',
+                                     read_only=True)
         self.detect_every = declare(self, 'detect_every_n_frames', 20, 'While an object is not tracked, run '
                                     'detection on one frame in this many (the others report at once)', low=1,
                                     high=1000, read_only=True)
@@ -118,7 +121,8 @@ class MarkerlessTrackerNode(DiagnosedNode):
             return True
         try:
             trackers = [ObjectTracker(m, camera, Detector(m, camera, train(m, camera, self.pose_range, self.cache_dir,
-                                                                             progress=False), self.detect_min_score),
+                                                                             progress=False), self.detect_min_score,
+                                                                effort=self.detect_effort),
                                       self.min_score, detect_every_n_frames=self.detect_every) for m in self.models]
             self.tracker = MultiTracker(trackers)
         except ArTrackingError as exc:
