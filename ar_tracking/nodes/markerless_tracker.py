@@ -29,7 +29,7 @@ from ar_tracking.sync.stamp_sync import StampSynchronizer
 from ar_tracking.targets import TrackedTarget
 from msg_adapters.camera_info import camera_info_to_model
 from msg_adapters.errors import MessageError
-from msg_adapters.factory import RCLPY
+from msg_adapters.std import float_to_float64
 from msg_adapters.image import array_to_image
 from msg_adapters.markers import targets_to_marker_array
 from msg_adapters.pose import StampedPose, pose_to_pose_stamped, pose_to_pose_with_covariance
@@ -163,13 +163,13 @@ class MarkerlessTrackerNode(DiagnosedNode):
             self._pub(PoseWithCovarianceStamped, f'markerless/{state.name}/pose').publish(
                 pose_to_pose_with_covariance(StampedPose(stamp_ns, frame_id, T, state.covariance)))
             self._pub(Float64, f'markerless/{state.name}/distance').publish(
-                RCLPY.new('std_msgs/msg/Float64', data=distance_from_camera_m(state)))
+                float_to_float64(distance_from_camera_m(state)))
         for a, b in itertools.combinations(self.states, 2):
             pair = measure_pair(a, b)
             if pair is None:
                 continue
             self._pub(Float64, f'markerless/{a.name}__{b.name}/distance').publish(
-                RCLPY.new('std_msgs/msg/Float64', data=pair.distance_m))
+                float_to_float64(pair.distance_m))
             self._pub(PoseStamped, f'markerless/{a.name}__{b.name}/relative_pose').publish(
                 pose_to_pose_stamped(StampedPose(stamp_ns, a.name, pair.T_a_b)))
         self._objects_pub.publish(targets_to_marker_array(targets, stamp_ns, frame_id))
