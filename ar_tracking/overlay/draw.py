@@ -53,21 +53,20 @@ def draw_polyline(image, points_px, colour, thickness=2, closed=True, dashed=Fal
     if not dashed:
         cv2.polylines(image, [fixed_point(points_px)], closed, colour, thickness, cv2.LINE_AA, SHIFT)
         return
-    segments = np.vstack([points_px, points_px[:1]]) if closed else points_px
-    for a, b in zip(segments[:-1], segments[1:]):
-        length = np.linalg.norm(b - a)
-        n = max(int(length / dash_px), 1)
-        for k in range(0, n, 2):
-            p = a + (b - a) * (k / n)
-            q = a + (b - a) * (min(k + 1, n) / n)
-            cv2.line(image, tuple(fixed_point(p)), tuple(fixed_point(q)), colour, thickness, cv2.LINE_AA, SHIFT)
+    vertices = np.vstack([points_px, points_px[:1]]) if closed else points_px
+    dashes = []
+    for a, b in zip(vertices[:-1], vertices[1:]):
+        n = max(int(np.linalg.norm(b - a) / dash_px), 1)
+        k = np.arange(0, n, 2)
+        dashes.append(np.stack([a + np.outer(k / n, b - a), a + np.outer(np.minimum(k + 1, n) / n, b - a)], axis=1))
+    cv2.polylines(image, list(fixed_point(np.concatenate(dashes))), False, colour, thickness, cv2.LINE_AA, SHIFT)
 
 
 def draw_marker_outline(image, corners_px, label: str, colour=GREEN, thickness=2, dashed=False) -> None:
     """Outline in corner order; the first corner (top-left as printed) gets a dot, so flips are visible."""
     corners_px = np.asarray(corners_px, dtype=float).reshape(-1, 2)
     draw_polyline(image, corners_px, colour, thickness, dashed=dashed)
-    cv2.circle(image, tuple(fixed_point(corners_px[0])), 4 * _SCALE, colour, -1, cv2.LINE_AA, SHIFT)
+    cv2.circle(image, fixed_point(corners_px[0]).tolist(), 4 * _SCALE, colour, -1, cv2.LINE_AA, SHIFT)
     anchor = corners_px[0] + np.array([4.0, -6.0])
     put_text(image, label, anchor, colour)
 
@@ -77,9 +76,9 @@ def draw_axes(image, camera: CameraModel, T_camera_frame: np.ndarray, length_m: 
     pts = transform_points(T_camera_frame, np.vstack([np.zeros(3), np.eye(3) * length_m]))
     if np.any(pts[:, 2] <= 1e-3):
         return
-    uv = camera.project(pts)
-    for k in range(3):
-        cv2.line(image, tuple(fixed_point(uv[0])), tuple(fixed_point(uv[k + 1])), AXIS_COLOURS[k], thickness, cv2.LINE_AA, SHIFT)
+    origin, *tips = fixed_point(camera.project(pts)).tolist()
+    for tip, colour in zip(tips, AXIS_COLOURS):
+        cv2.line(image, origin, tip, colour, thickness, cv2.LINE_AA, SHIFT)
 
 
 def put_text(image, text: str, origin_px, colour=WHITE, scale=0.5) -> None:
@@ -113,8 +112,12 @@ PANEL_SCALE = 0.4
 PANEL_LINE_PX = 14
 
 
-def draw_panel(image, lines: list, margin_px=6, alpha=0.6) -> None:
-    """A translucent box of text lines in the bottom-left corner, out of the way of a centred scene."""
+def draw_panel(image, lines: list, margin_px=6, alpha=0.65) -> None:
+    """A translucent box of text lines in the bottom-left corner, out of the way of a centred scene.
+
+    The box darkens what is behind it, so its lines need no halo: a haloed line costs six
+    putText calls, and the panel's lines were most of an overlay frame's drawing time.
+    """
     if not lines:
         return
     width = max(cv2.getTextSize(line.text, cv2.FONT_HERSHEY_SIMPLEX, PANEL_SCALE, 1)[0][0] for line in lines) + 10
@@ -125,7 +128,8 @@ def draw_panel(image, lines: list, margin_px=6, alpha=0.6) -> None:
     roi = image[y0:y1, x0:x1]
     roi[:] = (roi * (1 - alpha)).astype(image.dtype)
     for k, line in enumerate(lines):
-        put_text(image, line.text, (x0 + 5, y0 + PANEL_LINE_PX * (k + 1)), line.colour, PANEL_SCALE)
+        cv2.putText(image, line.text, (x0 + 5, y0 + PANEL_LINE_PX * (k + 1)), cv2.FONT_HERSHEY_SIMPLEX, PANEL_SCALE,
+                    line.colour, 1, cv2.LINE_AA)
 
 
 def draw_measurement(image, camera: CameraModel, p_camera_a, p_camera_b, label: str, colour=CYAN) -> None:
@@ -134,9 +138,10 @@ def draw_measurement(image, camera: CameraModel, p_camera_a, p_camera_b, label: 
     if np.any(pts[:, 2] <= 1e-3):
         return
     uv = camera.project(pts)
-    cv2.line(image, tuple(fixed_point(uv[0])), tuple(fixed_point(uv[1])), colour, 2, cv2.LINE_AA, SHIFT)
-    for p in uv:
-        cv2.circle(image, tuple(fixed_point(p)), 3 * _SCALE, colour, -1, cv2.LINE_AA, SHIFT)
+    a, b = fixed_point(uv).tolist()
+    cv2.line(image, a, b, colour, 2, cv2.LINE_AA, SHIFT)
+    for p in (a, b):
+        cv2.circle(image, p, 3 * _SCALE, colour, -1, cv2.LINE_AA, SHIFT)
     put_text(image, label, uv.mean(axis=0) + np.array([6.0, -6.0]), colour)
 
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from ar_tracking.camera import CameraModel
 from ar_tracking.overlay.draw import SHIFT, fixed_point
-from ar_tracking.render.raster import rasterize
+from ar_tracking.render.raster import pixel_boxes, rasterize
 
 # A sample hidden by less than this (relative depth) is on the surface it belongs to.
 DEPTH_TOLERANCE = 0.01
@@ -30,6 +30,7 @@ class EdgeGraph:
     edge_faces: np.ndarray       # (E, 2) face indices
     crease: np.ndarray           # (E,) bool: drawn in every view
     face_normals: np.ndarray     # (F, 3)
+    face_offsets: np.ndarray     # (F,) n . p of the face plane, model frame
     closed: bool                 # every edge has two faces: back faces never show
 
 
@@ -51,7 +52,8 @@ def build_edge_graph(vertices, faces, crease_deg: float = 25.0) -> EdgeGraph:
     cos = np.ones(len(uniq))
     cos[two] = np.einsum('ij,ij->i', normals[edge_faces[two, 0]], normals[edge_faces[two, 1]])
     crease = (~two) | (cos < np.cos(np.radians(crease_deg)))
-    return EdgeGraph(vertices, faces, uniq, edge_faces, crease, normals, bool(two.all()))
+    offsets = np.einsum('ij,ij->i', normals, vertices[faces[:, 0]])
+    return EdgeGraph(vertices, faces, uniq, edge_faces, crease, normals, offsets, bool(two.all()))
 
 
 def sample_edges(graph: EdgeGraph, camera: CameraModel, T_camera_model: np.ndarray):
@@ -66,13 +68,9 @@ def sample_edges(graph: EdgeGraph, camera: CameraModel, T_camera_model: np.ndarr
         return None
     focal, centre = np.array([camera.fx, camera.fy]), np.array([camera.cx, camera.cy])
     ideal = (v_cam[:, :2] / v_cam[:, 2:3]) * focal + centre
-    centres = v_cam[graph.faces].mean(axis=1)
-    front = np.einsum('ij,ij->i', graph.face_normals @ R.T, -centres) > 0
-    # A closed surface is seen only through its front faces: half the triangles to draw.
-    depth, _ = rasterize(ideal, v_cam[:, 2], graph.faces, camera.width, camera.height,
-                         face_mask=front if graph.closed else None)
-    # An edge lies on the border of its own faces: compare with the nearest surface around it.
-    nearest = cv2.erode(depth, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_REPLICATE)
+    # Front faces see the camera centre: n_c . (0 - p_c) > 0, with n_c . p_c = n . p + n . R^T t
+    # for any point p of the face's plane, so no face needs to be transformed.
+    front = graph.face_offsets + graph.face_normals @ (R.T @ t) < 0
     f0, f1 = graph.edge_faces[:, 0], graph.edge_faces[:, 1]
     silhouette = (f1 >= 0) & (front[f0] != front[np.maximum(f1, 0)])
     edges = graph.edges[graph.crease | silhouette]
@@ -85,12 +83,41 @@ def sample_edges(graph: EdgeGraph, camera: CameraModel, T_camera_model: np.ndarr
     s = ((np.arange(owner.size) - starts[owner]) / (counts[owner] - 1))[:, None]
     pts = v_cam[a[owner]] * (1 - s) + v_cam[b[owner]] * s
     uv_ideal = (pts[:, :2] / pts[:, 2:3]) * focal + centre
-    inside = (uv_ideal[:, 0] >= 0) & (uv_ideal[:, 0] < camera.width) & \
-             (uv_ideal[:, 1] >= 0) & (uv_ideal[:, 1] < camera.height)
-    col = np.clip(np.round(uv_ideal[:, 0]).astype(int), 0, camera.width - 1)
-    row = np.clip(np.round(uv_ideal[:, 1]).astype(int), 0, camera.height - 1)
-    visible = ~inside | (pts[:, 2] <= nearest[row, col] * (1 + DEPTH_TOLERANCE) + 1e-4)
+    col, row = np.round(uv_ideal[:, 0]).astype(int), np.round(uv_ideal[:, 1]).astype(int)
+    inside = (col >= 0) & (col < camera.width) & (row >= 0) & (row < camera.height)
+    visible = np.ones(len(pts), bool)
+    if inside.any():
+        # A closed surface is seen only through its front faces: half the triangles to draw.
+        faces = graph.faces[front] if graph.closed else graph.faces
+        visible[inside] = _in_front(ideal, v_cam[:, 2], faces, col[inside], row[inside], pts[inside, 2])
     return camera.project(pts), visible, owner
+
+
+def _in_front(ideal, z, faces, col, row, sample_z) -> np.ndarray:
+    """Whether each sample (pixel col, row; depth sample_z) is not behind the mesh.
+
+    Only the pixels the samples need are rasterised: a z-buffer of the samples' box, from the
+    triangles whose pixel box holds a sample or its neighbour (an integral image of the
+    sample mask answers that per triangle). A dense CAD model has thousands of triangles and
+    a few hundred samples, so most triangles cover none of them.
+    """
+    c0, r0 = col.min() - 1, row.min() - 1
+    width, height = col.max() + 2 - c0, row.max() + 2 - r0
+    needed = np.zeros((height, width), np.uint8)
+    needed[row - r0, col - c0] = 1
+    needed = cv2.dilate(needed, np.ones((3, 3), np.uint8))
+    hits = cv2.integral(needed)
+    uv = ideal - [c0, r0]
+    x0, x1, y0, y1 = (np.clip(v, 0, n).astype(int) for v, n in
+                      zip(pixel_boxes(uv[faces, 0], uv[faces, 1]), (width - 1, width - 1, height - 1, height - 1)))
+    # Needed pixels in each triangle's box, from four corners of the integral image. A box
+    # clamped onto the crop's border may count a border pixel it does not reach: that only
+    # rasterises a triangle for nothing.
+    covered = hits[y1 + 1, x1 + 1] - hits[y0, x1 + 1] - hits[y1 + 1, x0] + hits[y0, x0] > 0
+    depth, _ = rasterize(uv, z, faces, width, height, face_mask=covered)
+    # An edge lies on the border of its own faces: compare with the nearest surface around it.
+    nearest = cv2.erode(depth, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_REPLICATE)
+    return sample_z <= nearest[row - r0, col - c0] * (1 + DEPTH_TOLERANCE) + 1e-4
 
 
 def visible_edges(graph: EdgeGraph, camera: CameraModel, T_camera_model: np.ndarray):

@@ -14,6 +14,7 @@ import numpy as np
 NEAR_M = 1e-2
 # Candidate pixels per broadcast block, so a frame-filling triangle does not allocate gigabytes.
 _BLOCK = 1 << 21
+_SMALL_STENCIL = 16
 
 
 def rasterize(uv: np.ndarray, z: np.ndarray, faces: np.ndarray, width: int, height: int,
@@ -40,14 +41,13 @@ def rasterize(uv: np.ndarray, z: np.ndarray, faces: np.ndarray, width: int, heig
     if faces.size == 0:
         return depth, face_index
     zf = z[faces]
-    keep = np.all(zf > NEAR_M, axis=1)
+    keep = (zf[:, 0] > NEAR_M) & (zf[:, 1] > NEAR_M) & (zf[:, 2] > NEAR_M)
     faces, zf, ids = faces[keep], zf[keep], ids[keep]
     x = uv[faces, 0]
     y = uv[faces, 1]
-    x0 = np.maximum(np.ceil(x.min(axis=1)), 0)
-    x1 = np.minimum(np.floor(x.max(axis=1)), width - 1)
-    y0 = np.maximum(np.ceil(y.min(axis=1)), 0)
-    y1 = np.minimum(np.floor(y.max(axis=1)), height - 1)
+    x0, x1, y0, y1 = pixel_boxes(x, y)
+    x0, y0 = np.maximum(x0, 0), np.maximum(y0, 0)
+    x1, y1 = np.minimum(x1, width - 1), np.minimum(y1, height - 1)
     bw = x1 - x0 + 1
     bh = y1 - y0 + 1
     area = (x[:, 1] - x[:, 0]) * (y[:, 2] - y[:, 0]) - (x[:, 2] - x[:, 0]) * (y[:, 1] - y[:, 0])
@@ -67,6 +67,10 @@ def rasterize(uv: np.ndarray, z: np.ndarray, faces: np.ndarray, width: int, heig
     zc, za, zb = (sum(coeffs[k][m].astype(np.float64) * iz[:, k] for k in range(3)) for m in range(3))
     sx = _pow2_ceil(bw)
     sy = _pow2_ceil(bh)
+    # Each stencil shape costs a few numpy calls whatever its size: small ones share square
+    # stencils, which test a few needless pixels but halve the calls on a dense CAD model.
+    small = np.maximum(sx, sy) <= _SMALL_STENCIL
+    sx[small] = sy[small] = np.maximum(sx, sy)[small]
     flat_depth = depth.reshape(-1)
     flat_face = face_index.reshape(-1)
     cls = sx * 65536 + sy
@@ -81,6 +85,19 @@ def rasterize(uv: np.ndarray, z: np.ndarray, faces: np.ndarray, width: int, heig
             _raster_group(group[s:s + per_block], w, h, coeffs, zc, za, zb, x0, y0, ids + face_offset,
                           width, height, flat_depth, flat_face)
     return depth, face_index
+
+
+def pixel_boxes(x: np.ndarray, y: np.ndarray):
+    """The first and last pixel column and row (x0, x1, y0, y1) whose centres a triangle can
+    cover, from its corners' pixel coordinates x, y (T, 3); empty where x1 < x0 or y1 < y0.
+
+    Three-way elementwise minima: numpy's reductions along a length-3 axis cost several
+    times more, and this runs on every triangle of every frame.
+    """
+    return (np.ceil(np.minimum(np.minimum(x[:, 0], x[:, 1]), x[:, 2])),
+            np.floor(np.maximum(np.maximum(x[:, 0], x[:, 1]), x[:, 2])),
+            np.ceil(np.minimum(np.minimum(y[:, 0], y[:, 1]), y[:, 2])),
+            np.floor(np.maximum(np.maximum(y[:, 0], y[:, 1]), y[:, 2])))
 
 
 def _pow2_ceil(n: np.ndarray) -> np.ndarray:
