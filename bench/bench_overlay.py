@@ -7,6 +7,9 @@
 - separate processes: `ar-tracking launch --processes` runs marker_tracker and overlay, this
   process publishes the frames at the camera rate and receives the overlays (target: p95 at
   most 45 ms).
+Drawing runs with OpenCV on one thread, as the other single-core figures here: its calls are
+small (a label, a 50-pixel z-buffer), and on a shared 2-core machine a thread pool only adds
+wake-ups to them.
 """
 import statistics
 import subprocess
@@ -153,7 +156,9 @@ def stats(values) -> str:
 
 
 def main():
+    import cv2
     claim_ros_domain()
+    cv2.setNumThreads(1)
     scenario, frames = scene_frames()
     tool = scenario.object('tool').mesh
     for label, model in (('no CAD model', None), ('a 500-triangle CAD model', cylinder_500()),
