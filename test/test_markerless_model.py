@@ -69,3 +69,32 @@ def test_planar_template(tmp_path):
     cv2.imwrite(str(tmp_path / 'flat.png'), np.full((50, 50), 128, np.uint8))
     with pytest.raises(ModelError, match='too few edges'):
         load_planar_template(tmp_path / 'flat.png', width_m=0.1)
+
+
+def test_convex_only_when_the_solid_fills_its_hull(tmp_path):
+    # Handle, shaft and head as three touching convex solids: every edge folds outwards, yet the head
+    # hides the shaft's edges behind it, so the model needs the depth test.
+    handle = trimesh.creation.box(extents=[0.16, 0.05, 0.04])
+    shaft = trimesh.creation.cylinder(radius=0.012, height=0.12, sections=32)
+    shaft.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [0, 1, 0]))
+    shaft.apply_translation([0.14, 0, 0])
+    head = trimesh.creation.box(extents=[0.03, 0.06, 0.03]).apply_translation([0.215, 0, 0])
+    trimesh.util.concatenate([handle, shaft, head]).export(tmp_path / 'tool.stl')
+    handle.export(tmp_path / 'handle.stl')
+    assert not load_object_model(tmp_path / 'tool.stl', units='m').convex
+    assert load_object_model(tmp_path / 'handle.stl', units='m').convex
+
+
+def test_a_curve_of_many_short_segments_is_sampled_by_its_length(tmp_path):
+    """A 256-sided cylinder seen end-on: its rim is 256 sub-pixel segments, sampled every ~3 px of length."""
+    from ar_tracking.camera.model import CameraModel
+    from ar_tracking.geometry.transforms import make_transform
+    from ar_tracking.markerless.edges import sample_visible
+
+    trimesh.creation.cylinder(radius=0.02, height=0.05, sections=256).export(tmp_path / 'rod.stl')
+    rod = load_object_model(tmp_path / 'rod.stl', units='m')
+    camera = CameraModel.from_intrinsics(640, 480, 600.0, 600.0, 319.5, 239.5)
+    samples = sample_visible(rod, camera, make_transform(np.eye(3), [0, 0, 1.0]), step_px=3.0)
+    near_rim = 2 * np.pi * 0.02 * 600 / 0.975       # the rim facing the camera, 0.975 m away, in pixels
+    # Segment ends are skipped (corners), so a little under one sample per 3 px; one per segment would be 256.
+    assert 0.75 * near_rim / 3.0 <= len(samples) <= near_rim / 3.0 + 1, len(samples)

@@ -76,7 +76,12 @@ def sample_visible(model: ObjectModel, camera: CameraModel, T_camera_model: np.n
         counts = np.ones(len(edges), np.int64)
     else:
         step = max(step_px, float(length_px.sum()) / max_samples)
-        counts = np.floor(length_px * (1 - 2 * _END_MARGIN) / step).astype(np.int64) + 1
+        # One sample per step of edge length, counted along all segments in turn: a curve made of many
+        # sub-pixel segments (a cylinder's rim) gets as many samples as a straight edge of its length,
+        # not one per segment, which would let it outweigh the rest of the model.
+        usable = length_px * (1 - 2 * _END_MARGIN) / step
+        end = np.cumsum(usable)
+        counts = (np.floor(end + 0.5) - np.floor(end - usable + 0.5)).astype(np.int64)
     owner = np.repeat(np.arange(len(edges)), counts)
     rank = np.arange(len(owner)) - np.repeat(np.cumsum(counts) - counts, counts)
     if model.planar:

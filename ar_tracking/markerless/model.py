@@ -112,8 +112,21 @@ def load_object_model(path, *, units: str | None, scale: float = 1.0, name: str 
                        faces=np.asarray(mesh.faces, np.int64), edge_points=edge_points, edge_faces=edge_faces,
                        edge_is_crease=edge_is_crease,
                        reference_point=np.asarray(reference_point, float).reshape(3),
-                       convex=bool(mesh.is_convex), face_normals=np.asarray(mesh.face_normals, float),
+                       convex=_is_convex(mesh), face_normals=np.asarray(mesh.face_normals, float),
                        file_scale_m=UNIT_SCALE[units] * float(scale))
+
+
+def _is_convex(mesh) -> bool:
+    """Whether the solid fills its convex hull.
+
+    trimesh's ``is_convex`` only checks that every edge folds outwards, which a handle, shaft
+    and head concatenated as three convex bodies also pass; their edges hide each other, so
+    such a model needs the depth test.
+    """
+    if not (mesh.is_watertight and mesh.is_winding_consistent and mesh.is_convex):
+        return False
+    hull = mesh.convex_hull.volume
+    return bool(abs(hull - mesh.volume) <= 1e-3 * hull)
 
 
 def _trackable_edges(mesh, crease_deg: float):
