@@ -1,7 +1,9 @@
 """Markerless tracker speed (issue 6).
 
 Prints: tracking frames/s at 640x480 for a ~500-triangle model on one core; detection time
-over +-30 deg longitude/latitude, full roll, 0.8-2.5 m (target <= 0.3 s); and OpenCV
+over +-30 deg longitude/latitude, full roll, 0.8-2.5 m (target <= 0.3 s), how many random
+poses it finds (translation within 1 % of the distance; rotation error up to the subject's
+symmetries) and how many frames without the object it wrongly reports a pose in; and OpenCV
 matchTemplate over the same views, rotations and scales as the baseline, with the ratio.
 Threads are pinned to one (OpenCV, BLAS) and times are CPU times of this process, so other
 load on the machine does not inflate them; wall times are printed beside.
@@ -19,7 +21,7 @@ import numpy as np  # noqa: E402
 import trimesh  # noqa: E402
 
 from ar_tracking.camera.model import CameraModel  # noqa: E402
-from ar_tracking.geometry.transforms import make_transform, matrix_from_rpy  # noqa: E402
+from ar_tracking.geometry.transforms import make_transform, matrix_from_rpy, rotation_angle_deg  # noqa: E402
 from ar_tracking.markerless.detect import Detector, PoseRange, train  # noqa: E402
 from ar_tracking.markerless.model import load_object_model  # noqa: E402
 from ar_tracking.markerless.refine import edge_pyramid  # noqa: E402
@@ -49,9 +51,16 @@ class Clock:
         self.cpu, self.wall = time.process_time() - self.cpu, time.perf_counter() - self.wall
 
 
+# Rotations (model frame) that map each subject onto itself: the box's three half turns; the tool's
+# handle, shaft and head are all symmetric about its long (x) axis.
+HALF_TURNS = [np.diag([1.0, -1, -1]), np.diag([-1.0, 1, -1]), np.diag([-1.0, -1, 1])]
+SYMMETRIES = {'tool': [np.eye(3), HALF_TURNS[0]], 'box': [np.eye(3)] + HALF_TURNS}
+
+
 def detection_trials(model, detector, background, trials: int = 10):
+    """Median CPU s, poses found, their rotation errors (deg) and the scenes, over random poses of the range."""
     rng = np.random.default_rng(1)
-    cpu, found, scenes = [], 0, []
+    cpu, found, rotation_errors, scenes = [], 0, [], []
     for _ in range(trials):
         d = rng.uniform(0.9, 2.3)
         R = matrix_from_rpy(*np.radians([30 + rng.uniform(-25, 25), 30 + rng.uniform(-25, 25),
@@ -62,8 +71,17 @@ def detection_trials(model, detector, background, trials: int = 10):
         with Clock() as clock:
             result = detector.detect(edge_pyramid(frame))
         cpu.append(clock.cpu)
-        found += result is not None and np.linalg.norm(result.T_camera_model[:3, 3] - T[:3, 3]) < 0.01 * d
-    return float(np.median(cpu)), found, scenes
+        if result is not None and np.linalg.norm(result.T_camera_model[:3, 3] - T[:3, 3]) < 0.01 * d:
+            found += 1
+            rotation_errors.append(min(rotation_angle_deg(result.T_camera_model[:3, :3].T @ T[:3, :3] @ S)
+                                       for S in SYMMETRIES[model.name]))
+    return float(np.median(cpu)), found, rotation_errors, scenes
+
+
+def false_detections(detector, frames: int = 10) -> int:
+    """How many frames of bare textured background (no object) the detector reports a pose in."""
+    return sum(detector.detect(edge_pyramid(textured_background(CAMERA, seed=k).astype(np.uint8))) is not None
+               for k in range(frames))
 
 
 def main():
@@ -100,11 +118,13 @@ def main():
             detector = Detector(subject, CAMERA, shape)
         print(f'training {subject.name}: {len(shape.views)} views -> {detector.n_templates} templates in '
               f'{clock.cpu:.2f} s CPU')
-        detect_s, found, scenes = detection_trials(subject, detector, background)
+        detect_s, found, rotation_errors, scenes = detection_trials(subject, detector, background)
         print(f'detection of {subject.name} over the full range: median {detect_s:.3f} s CPU per image (target '
-              f'<= 0.3 s); {found}/{len(scenes)} found within 1 % of the distance')
-        thorough_s, thorough_found, _ = detection_trials(subject, Detector(subject, CAMERA, shape, effort='thorough'),
-                                                         background)
+              f'<= 0.3 s); {found}/{len(scenes)} found within 1 % of the distance, rotation error of those median '
+              f'{np.median(rotation_errors):.1f} deg, max {np.max(rotation_errors):.1f} deg; '
+              f'{false_detections(detector)}/10 frames without the object give a pose')
+        thorough_s, thorough_found, _, _ = detection_trials(
+            subject, Detector(subject, CAMERA, shape, effort='thorough'), background)
         print(f'  effort thorough (as in the demo): median {thorough_s:.3f} s CPU, {thorough_found}/{len(scenes)} found')
 
     # Baseline (on the last subject, the box): matchTemplate of each trained view's edge template on the Canny
@@ -113,7 +133,8 @@ def main():
     scales = shape.distance_m / np.geomspace(0.8, 2.5, 6)
     with Clock() as clock:
         edges = cv2.Canny(scenes[0], 40, 120).astype(np.float32)
-        for view in shape.views:
+        coarse = shape.pose_range.view_angles()
+        for view in (v for v in shape.views if np.abs(np.array(coarse) - v.angles_deg).max(axis=1).min() < 1e-6):
             for s in scales:
                 for r in np.linspace(0, 2 * np.pi, n_roll, endpoint=False):
                     c, si = np.cos(r), np.sin(r)
@@ -125,7 +146,7 @@ def main():
                     ij = np.rint(q + size // 2).astype(int)
                     template[ij[:, 1], ij[:, 0]] = 1
                     cv2.matchTemplate(edges, template, cv2.TM_CCORR)
-    print(f'baseline cv2.matchTemplate: {clock.cpu:.2f} s CPU per image for {len(shape.views)} views x {n_roll} '
+    print(f'baseline cv2.matchTemplate: {clock.cpu:.2f} s CPU per image for {len(coarse)} views x {n_roll} '
           f'rolls x {len(scales)} scales; ours is {clock.cpu / detect_s:.1f}x faster')
 
 

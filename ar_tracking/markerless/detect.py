@@ -1,24 +1,28 @@
 """Detection over a HALCON-style pose range: trained edge templates matched by gradient orientation.
 
 Training renders the model's visible edges for views on a sphere around a reference pose
-(longitude x latitude), at the centre of the image and the geometric-mean distance of the
-range, through the calibrated camera. Camera roll and distance are not rendered: a roll
-is a rotation of the template about the principal point, a distance change a scaling,
-both applied when the search runs. The trained views are cached on disk.
+(longitude x latitude, VIEW_SUBDIVIDE times finer than ``view_step_deg``), at the centre of
+the image and the geometric-mean distance of the range, through the calibrated camera.
+Camera roll and distance are not rendered: a roll is a rotation of the template about the
+principal point, a distance change a scaling, both applied when the search runs. The trained
+views are cached on disk.
 
 Matching is LINE-2D-like: image gradient orientations are quantised into 8 bins over
 180 degrees (polarity-free), spread over a neighbourhood, and turned into 8 response
 maps of |cos| between a template point's orientation and the best orientation near each
 pixel. A template's score at a position is the mean response over its points: the
 fraction of model edge points that find an agreeing edge, insensitive to any monotonic
-grey-level change. Each distance step runs on the pyramid level that keeps its templates
-~7 px in radius, all templates of a level in one sparse matrix product. The best coarse
-matches are scored again one level finer (tighter spread, a third of a step either way in
-roll and distance, nearby positions); the best of those become 6-DoF poses, are refined by
-``refine.refine_pose`` and must stay inside the pose range. Everything that does not depend
-on the image (the finer check's points of every template as offsets into flattened response
-maps) is built once per detector, so the finer checks are table look-ups; ``SearchEffort``
-sets the grid step and how many matches are checked and refined.
+grey-level change. Each distance step runs, for the views of the ``view_step_deg`` grid, on
+the pyramid level that keeps its templates ~7 px in radius, all templates of a level in one
+sparse matrix product. The best coarse matches are scored again one level finer on thinned
+edges (tighter spread, a third of a step either way in roll and distance, nearby positions);
+the best distinct ones once more a level finer still, without spread, against the trained
+views around theirs (the coarse view step is too coarse a start for the refinement). The best
+of those become 6-DoF poses, are refined by ``refine.refine_pose`` and must stay inside the
+pose range. Everything that does not depend on the image (the finer check's points of every
+template as offsets into flattened response maps) is built once per detector, so the finer
+checks are table look-ups; ``SearchEffort`` sets the grid step and how many matches are
+checked and refined.
 """
 import hashlib
 import json
@@ -35,7 +39,7 @@ from ar_tracking.markerless.edges import sample_visible
 from ar_tracking.markerless.model import ObjectModel
 from ar_tracking.markerless.refine import EdgeImage, RefineResult, refine_pose
 
-CACHE_VERSION = 3
+CACHE_VERSION = 4
 N_BINS = 8
 # Template radius (pixels) wanted at the pyramid level the coarse search runs on.
 SEARCH_RADIUS_PX = 7.0
@@ -55,6 +59,16 @@ MIN_EDGE_DENSITY = 0.1
 VERIFY_SHIFT_PX = 3
 TEMPLATES_PER_POSITION = 2
 PLACE_RADIUS_PX = 40.0
+# Views are trained this many times finer than view_step_deg: the coarse search takes every
+# VIEW_SUBDIVIDE-th, the last check before refinement the neighbours of the view it found.
+VIEW_SUBDIVIDE = 2
+# How far (pixels at its level) the last check looks around a verified match; it scores on thin edges
+# without spread, where a view 10 degrees off no longer matches as well as the right one.
+DESCEND_SHIFT_PX = 1
+# Passes of the final refinement (level, search range): many short ones at full resolution, where a
+# thin tool's depth is decided by a fraction of a pixel.
+FINAL_SCHEDULE = ((0, 3), (0, 2), (0, 1), (0, 1))
+FINAL_ITERATIONS = 12
 
 
 class DetectionError(ArTrackingError):
@@ -68,22 +82,26 @@ class SearchEffort:
     ``grid_step_px``: step of the coarse search grid at the search level (a match is at most
     step/2 px off a grid point; the spread is 2). The best ``verify_count`` coarse matches and
     the best ``verify_per_place`` of every PLACE_RADIUS_PX cell are checked one level finer;
-    ``max_candidates`` distinct poses plus ``extra_candidates`` from cells the best missed are
-    refined with ``quick_schedule``.
+    the best ``descend_count`` distinct poses of those plus ``extra_candidates`` from cells the
+    best missed are checked again against the neighbouring views, the ``max_candidates``
+    best of that last check are refined with ``quick_schedule`` and the ``final_candidates``
+    best of those with FINAL_SCHEDULE.
     """
     grid_step_px: int
     verify_count: int
     verify_per_place: int
+    descend_count: int
     max_candidates: int
     extra_candidates: int
     quick_schedule: tuple
+    final_candidates: int
 
 
 # 'fast' meets 0.3 s over +-30 deg / full roll / 0.8-2.5 m (bench/bench_markerless.py); 'thorough' is the
 # round-2 search, 2-3x slower, which the demo's tool (re-detected near the camera) needs.
 EFFORTS = {
-    'fast': SearchEffort(3, 150, 2, 12, 4, ((2, 6, 4), (2, 3), (1, 3))),
-    'thorough': SearchEffort(2, 300, 3, 15, 6, ((2, 6, 4), (2, 4), (2, 3), (1, 4), (1, 3))),
+    'fast': SearchEffort(3, 150, 2, 24, 8, 4, ((2, 6, 4), (1, 4, 4), (1, 3)), 2),
+    'thorough': SearchEffort(2, 300, 3, 40, 12, 6, ((2, 6, 4), (1, 4, 4), (1, 4), (1, 3)), 3),
 }
 
 
@@ -103,13 +121,17 @@ class PoseRange:
     reference_rpy_deg: tuple = (0.0, 0.0, 0.0)
     view_step_deg: float = 20.0
 
-    def view_rotations(self) -> list:
+    def view_angles(self, subdivide: int = 1) -> list:
+        """(longitude, latitude) of the views, degrees, on the grid of ``view_step_deg`` cut ``subdivide`` times finer."""
+        return [(lon, lat) for lon in _steps(self.longitude_deg, self.view_step_deg, subdivide)
+                for lat in _steps(self.latitude_deg, self.view_step_deg, subdivide)]
+
+    def view_rotations(self, subdivide: int = 1) -> list:
         R_ref = matrix_from_rpy(*np.radians(self.reference_rpy_deg))
         out = []
-        for lon in _steps(self.longitude_deg, self.view_step_deg):
-            for lat in _steps(self.latitude_deg, self.view_step_deg):
-                out.append(((lon, lat), rotvec_to_matrix([np.radians(lat), 0, 0])
-                            @ rotvec_to_matrix([0, np.radians(lon), 0]) @ R_ref))
+        for lon, lat in self.view_angles(subdivide):
+            out.append(((lon, lat), rotvec_to_matrix([np.radians(lat), 0, 0])
+                        @ rotvec_to_matrix([0, np.radians(lon), 0]) @ R_ref))
         return out
 
     @classmethod
@@ -118,10 +140,11 @@ class PoseRange:
         return cls(**fields)
 
 
-def _steps(bounds, step_deg):
+def _steps(bounds, step_deg, subdivide: int = 1):
+    """Angles from bounds[0] to bounds[1] at most ``step_deg`` apart, each interval cut in ``subdivide``."""
     lo, hi = float(bounds[0]), float(bounds[1])
     n = max(1, int(np.ceil((hi - lo) / step_deg - 1e-9)) + 1) if hi > lo else 1
-    return np.linspace(lo, hi, n) if n > 1 else np.array([0.5 * (lo + hi)])
+    return np.linspace(lo, hi, subdivide * (n - 1) + 1) if n > 1 else np.array([0.5 * (lo + hi)])
 
 
 @dataclass
@@ -164,7 +187,7 @@ def train(model: ObjectModel, camera: CameraModel, pose_range: PoseRange, cache_
             return _load_cache(cache_file, pose_range)
     centred = np.array([0.0, 0.0, distance])
     views = []
-    for angles, R in tqdm(pose_range.view_rotations(), desc=f'training {model.name}', unit='view',
+    for angles, R in tqdm(pose_range.view_rotations(VIEW_SUBDIVIDE), desc=f'training {model.name}', unit='view',
                           disable=not progress, leave=False):
         T = make_transform(R, centred - R @ model.reference_point)
         samples = sample_visible(model, camera, T, step_px=3.0, max_samples=400)
@@ -207,8 +230,25 @@ def _load_cache(path: Path, pose_range: PoseRange) -> ShapeModel:
         return ShapeModel(views, float(data['distance_m']), pose_range)
 
 
-def _orientation_responses(level: EdgeImage, spread_px: int = SPREAD_PX) -> np.ndarray:
-    """(N_BINS, H, W) float32: best |cos| between each bin and the spread image orientations."""
+def _ridge(mag: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Where the gradient magnitude is a maximum across the edge (the gradient direction, to 45 degrees)."""
+    padded = np.pad(mag, 1)
+    H, W = mag.shape
+    direction = np.rint(angle / (np.pi / 4)).astype(np.int32) % 4
+    out = np.zeros(mag.shape, bool)
+    for k, (dx, dy) in enumerate([(1, 0), (1, 1), (0, 1), (-1, 1)]):
+        ahead = padded[1 + dy:1 + dy + H, 1 + dx:1 + dx + W]
+        behind = padded[1 - dy:1 - dy + H, 1 - dx:1 - dx + W]
+        out |= (direction == k) & (mag >= ahead) & (mag > behind)
+    return out
+
+
+def _orientation_responses(level: EdgeImage, spread_px: int = SPREAD_PX, thin: bool = False) -> np.ndarray:
+    """(N_BINS, H, W) float32: best |cos| between each bin and the spread image orientations.
+
+    ``thin`` keeps only the edges' ridges: a blurred edge votes over several pixels across,
+    which lets a template a pixel or two off (a neighbouring view) match as well as the right one.
+    """
     mag = np.sqrt(level.gx ** 2 + level.gy ** 2)
     angle = np.mod(np.arctan2(level.gy, level.gx), np.pi)
     bins = np.minimum((angle / np.pi * N_BINS).astype(np.int32), N_BINS - 1)
@@ -217,6 +257,8 @@ def _orientation_responses(level: EdgeImage, spread_px: int = SPREAD_PX) -> np.n
     # A dull object on a plain floor has weak edges, a textured scene strong ones everywhere: the
     # threshold follows the image, between MIN_VOTE_GRADIENT and VOTE_GRADIENT.
     strong = mag >= np.clip(np.percentile(mag, VOTE_PERCENTILE), MIN_VOTE_GRADIENT, VOTE_GRADIENT)
+    if thin:
+        strong &= _ridge(mag, angle)
     for b in range(N_BINS):
         mask |= cv2.dilate(((bins == b) & strong).astype(np.uint8), kernel) << b
     centres = (np.arange(N_BINS) + 0.5) * np.pi / N_BINS
@@ -301,6 +343,11 @@ class Detector:
         self.min_score = min_score
         self.coarse_min_score = coarse_min_score
         self.effort = EFFORTS[effort]
+        self._coarse_views, self._children = self._view_tree()
+        # Every view's edge points for the finer checks (more than the coarse templates keep).
+        keep = [np.linspace(0, len(v.offsets_px) - 1, 2 * MAX_POINTS).astype(int) for v in shape.views]
+        self._points = np.stack([v.offsets_px[k] for v, k in zip(shape.views, keep)])         # (V, N, 2)
+        self._orient = np.stack([v.orientation[k] for v, k in zip(shape.views, keep)])        # (V, N)
         self._templates = self._build_templates()
         self._sparse = {level: self._sparse_level(templates) for level, templates in self._templates.items()}
         self._fine = {level: self._fine_level(level, templates) for level, templates in self._templates.items()}
@@ -308,6 +355,23 @@ class Detector:
         # Zero margin of the finer response maps: no finer-check point or shift falls outside them.
         self._fine_pad = 1 + VERIFY_SHIFT_PX + max(int(max(np.abs(f[0]).max(), np.abs(f[1]).max()))
                                                    for f in self._fine.values())
+        # ... nor any point of the last check, a level finer still and up to a distance step nearer.
+        radius0 = float(np.linalg.norm(self._points, axis=-1).max())
+        for level, (*_, params, _pad) in self._sparse.items():
+            scale = shape.distance_m / params[:, 2].min() * params[:, 4].max() / 2 ** max(level - 2, 0)
+            self._fine_pad = max(self._fine_pad, int(np.ceil(radius0 * scale)) + DESCEND_SHIFT_PX + 2)
+
+    def _view_tree(self) -> tuple:
+        """Indices of the views the coarse search uses (the view_step_deg grid), and per view the trained
+        views within half a coarse step of it (itself included): where the last check looks."""
+        pr = self.shape.pose_range
+        angles = np.array([v.angles_deg for v in self.shape.views], float)
+        on_grid = np.array(pr.view_angles(), float)
+        coarse = [k for k, a in enumerate(angles) if np.abs(on_grid - a).max(axis=1).min() < 1e-6]
+        half = np.array([0.5 * np.diff(_steps(b, pr.view_step_deg)).max(initial=0.0)
+                         for b in (pr.longitude_deg, pr.latitude_deg)])
+        children = [np.nonzero(np.all(np.abs(angles - a) <= half + 1e-6, axis=1))[0] for a in angles]
+        return coarse, children
 
     def _fine_level(self, level: int, templates: list) -> tuple:
         """Each template of a level one pyramid level finer, with a third of a step either way in roll and
@@ -323,9 +387,7 @@ class Detector:
         rolls = (params[:, 1:2] + params[:, 3:4] * thirds[None, :])[:, None, :].repeat(3, axis=1).reshape(-1, 9)
         dists = (params[:, 2:3] * params[:, 4:5] ** thirds[None, :])[:, :, None].repeat(3, axis=2).reshape(-1, 9)
         views = params[:, 0].astype(int)
-        keep = [np.linspace(0, len(v.offsets_px) - 1, 2 * MAX_POINTS).astype(int) for v in self.shape.views]
-        points = np.stack([v.offsets_px[k] for v, k in zip(self.shape.views, keep)])[views]     # (T, N, 2)
-        orient = np.stack([v.orientation[k] for v, k in zip(self.shape.views, keep)])[views]     # (T, N)
+        points, orient = self._points[views], self._orient[views]                                # (T, N, 2), (T, N)
         scale = self.shape.distance_m / dists / 2 ** fine                                        # (T, 9)
         c, sn = np.cos(rolls)[..., None], np.sin(rolls)[..., None]
         # The coarse pixel x maps to step * x + (step - 1) / 2 at the finer level.
@@ -382,7 +444,8 @@ class Detector:
             full_turn = r_hi - r_lo >= 2 * np.pi - 1e-9
             rolls = r_lo + (r_hi - r_lo) * (np.arange(n_roll) / n_roll if full_turn
                                             else np.linspace(0, 1, n_roll) if n_roll > 1 else np.array([0.5]))
-            for view_index, view in enumerate(self.shape.views):
+            for view_index in self._coarse_views:
+                view = self.shape.views[view_index]
                 keep = np.linspace(0, len(view.offsets_px) - 1, min(MAX_POINTS, len(view.offsets_px))).astype(int)
                 p = view.offsets_px[keep] * (self.shape.distance_m / d) / 2 ** level
                 o = view.orientation[keep]
@@ -434,7 +497,8 @@ class Detector:
             t, position = pairs // n_p, pairs % n_p
             *_, fine, step = self._fine[level]
             if fine not in fine_responses:
-                fine_responses[fine] = _padded_flat(_orientation_responses(pyramid[fine], spread_px=1), self._fine_pad)
+                fine_responses[fine] = _padded_flat(_orientation_responses(pyramid[fine], spread_px=1, thin=True),
+                                                    self._fine_pad)
             flat, padded_shape = fine_responses[fine]
             offsets = self._flat_offsets(level, padded_shape, self._fine_pad)
             base = step * (ys[position] * padded_shape[1] + xs[position])
@@ -454,23 +518,59 @@ class Detector:
             rows_ = chosen[levels[chosen] == level]
             verified += self._verify(int(level), fine_responses, templates[rows_], bases[rows_])
         verified.sort(key=lambda f: -f[0])
-        out, places = [], set()
-        for score, u, view_index, roll, d in verified:
-            T = self._pose(u, view_index, roll, d)
-            if any(np.linalg.norm(T[:3, 3] - c.T_camera_model[:3, 3]) < 0.02 * d
-                   and rotation_angle_deg(T[:3, :3].T @ c.T_camera_model[:3, :3]) < 10 for c in out):
+        chosen, poses, places = [], [], set()
+        for match in verified:
+            T = self._pose(*match[1:5])
+            if any(np.linalg.norm(T[:3, 3] - c[:3, 3]) < 0.02 * match[4]
+                   and rotation_angle_deg(T[:3, :3].T @ c[:3, :3]) < 10 for c in poses):
                 continue
-            out.append(Candidate(score, T))
-            places.add(_place(u))
-            if len(out) >= self.effort.max_candidates:
+            chosen.append(match)
+            poses.append(T)
+            places.add(_place(match[1]))
+            if len(chosen) >= self.effort.descend_count:
                 break
-        for score, u, view_index, roll, d in verified:
-            if len(out) >= self.effort.max_candidates + self.effort.extra_candidates:
+        for match in verified:
+            if len(chosen) >= self.effort.descend_count + self.effort.extra_candidates:
                 break
-            if _place(u) not in places:
-                out.append(Candidate(score, self._pose(u, view_index, roll, d)))
-                places.add(_place(u))
-        return out
+            if _place(match[1]) not in places:
+                chosen.append(match)
+                places.add(_place(match[1]))
+        out = [Candidate(score, self._pose(u, view_index, roll, d))
+               for score, u, view_index, roll, d in (self._descend(pyramid, fine_responses, m) for m in chosen)]
+        out.sort(key=lambda c: -c.coarse_score)
+        return out[:self.effort.max_candidates]
+
+    def _descend(self, pyramid, responses: dict, match: tuple) -> tuple:
+        """One verified match checked a level finer again, against the trained views around its view (half
+        a view step either way), a sixth of a step either way in roll and distance and nearby positions
+        (+-DESCEND_SHIFT_PX): the view step of the coarse search is too coarse a start for refinement.
+        Returns (score, full-resolution pixel, view, roll, distance)."""
+        _, u, view_index, roll, d, roll_step, ratio, fine = match
+        level = max(fine - 1, 0)
+        key = ('descend', level)
+        if key not in responses:
+            responses[key] = _padded_flat(_orientation_responses(pyramid[level], spread_px=0, thin=True),
+                                          self._fine_pad)
+        flat, (Hp, Wp) = responses[key]
+        views = self._children[view_index]
+        sixths = np.array([-1.0, 0.0, 1.0]) / 6
+        rolls = np.repeat(roll + roll_step * sixths, 3)
+        dists = np.tile(d * ratio ** sixths, 3)
+        c, sn = np.cos(rolls)[None, :, None], np.sin(rolls)[None, :, None]              # (1, 9, 1)
+        scale = (self.shape.distance_m / dists / 2 ** level)[None, :, None]
+        p, o = self._points[views][:, None], self._orient[views][:, None]               # (C, 1, N, 2), (C, 1, N)
+        centre = (np.asarray(u, float) + 0.5) / 2 ** level - 0.5
+        x = np.rint((p[..., 0] * c - p[..., 1] * sn) * scale + centre[0]).astype(np.int64)
+        y = np.rint((p[..., 0] * sn + p[..., 1] * c) * scale + centre[1]).astype(np.int64)
+        bins = (np.mod(o + rolls[None, :, None], np.pi) / np.pi * N_BINS).astype(np.int64) % N_BINS
+        index = bins * (Hp * Wp) + (y + self._fine_pad) * Wp + x + self._fine_pad                # (C, 9, N)
+        score = _best_shifted_mean(flat, index, Wp, DESCEND_SHIFT_PX)                           # (C, 9, S)
+        k_view, k_variant, k_shift = np.unravel_index(int(score.argmax()), score.shape)
+        side = 2 * DESCEND_SHIFT_PX + 1
+        shift = np.array([k_shift % side, k_shift // side], float) - DESCEND_SHIFT_PX
+        pixel = (centre + shift + 0.5) * 2 ** level - 0.5
+        return (float(score[k_view, k_variant, k_shift]), pixel, int(views[k_view]), float(rolls[k_variant]),
+                float(dists[k_variant]))
 
     def _verify(self, level: int, fine_responses: dict, templates: np.ndarray, bases: np.ndarray) -> list:
         """Score coarse matches of one level again one level finer, with a tighter spread, nearby positions
@@ -478,7 +578,7 @@ class Detector:
 
         The coarse level only says where something of the right size and orientations is;
         at twice the template size the shape itself must agree. Returns (score, full-resolution
-        pixel, view, roll, distance) per match.
+        pixel, view, roll, distance, roll step, distance ratio, finer level) per match.
         """
         *_, rolls, dists, fine, step = self._fine[level]
         flat, padded_shape = fine_responses[fine]
@@ -496,8 +596,9 @@ class Detector:
             for i in range(len(t)):
                 cy, cx = divmod(int(base[i]) // step, Wp)
                 u = (np.array([step * cx + dx[i], step * cy + dy[i]], float) + 0.5 * step) * 2 ** fine - 0.5
-                out.append((float(score[i].reshape(-1)[best[i]]), u, int(self._sparse[level][2][t[i], 0]),
-                            float(rolls[t[i], combo[i]]), float(dists[t[i], combo[i]])))
+                view_index, _, _, roll_step, ratio = self._sparse[level][2][t[i]]
+                out.append((float(score[i].reshape(-1)[best[i]]), u, int(view_index), float(rolls[t[i], combo[i]]),
+                            float(dists[t[i], combo[i]]), roll_step, ratio, fine))
         return out
 
     def _in_range(self, T_camera_model: np.ndarray) -> bool:
@@ -541,9 +642,9 @@ class Detector:
                 quick.append(result)
         quick.sort(key=lambda r: -r.score * r.n_samples)
         best = None
-        for start in quick[:3]:
+        for start in quick[:self.effort.final_candidates]:
             result = refine_pose(self.model, self.camera, pyramid, start.T_camera_model,
-                                 schedule=((1, 4), (0, 4), (0, 2)))
+                                 schedule=FINAL_SCHEDULE, iterations=FINAL_ITERATIONS)
             if result is not None and self._in_range(result.T_camera_model) and (
                     best is None or result.score * result.n_samples > best.score * best.n_samples):
                 best = result
