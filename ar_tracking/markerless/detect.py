@@ -82,15 +82,16 @@ class SearchEffort:
     ``grid_step_px``: step of the coarse search grid at the search level (a match is at most
     step/2 px off a grid point; the spread is 2). The best ``verify_count`` coarse matches and
     the best ``verify_per_place`` of every PLACE_RADIUS_PX cell are checked one level finer;
-    the best ``descend_count`` distinct poses of those plus ``extra_candidates`` from cells the
-    best missed are checked again against the neighbouring views, the ``max_candidates``
-    best of that last check are refined with ``quick_schedule`` and the ``final_candidates``
-    best of those with FINAL_SCHEDULE.
+    the best ``descend_count`` distinct poses of those plus the best of ``descend_places`` cells
+    the best missed are checked again against the neighbouring views, the ``max_candidates``
+    best of that last check plus the best of ``extra_candidates`` other cells are refined with
+    ``quick_schedule`` and the ``final_candidates`` best of those with FINAL_SCHEDULE.
     """
     grid_step_px: int
     verify_count: int
     verify_per_place: int
     descend_count: int
+    descend_places: int
     max_candidates: int
     extra_candidates: int
     quick_schedule: tuple
@@ -100,8 +101,8 @@ class SearchEffort:
 # 'fast' meets 0.3 s over +-30 deg / full roll / 0.8-2.5 m (bench/bench_markerless.py); 'thorough' is the
 # round-2 search, 2-3x slower, which the demo's tool (re-detected near the camera) needs.
 EFFORTS = {
-    'fast': SearchEffort(3, 150, 2, 24, 8, 4, ((2, 6, 4), (1, 4, 4), (1, 3)), 2),
-    'thorough': SearchEffort(2, 300, 3, 40, 12, 6, ((2, 6, 4), (1, 4, 4), (1, 4), (1, 3)), 3),
+    'fast': SearchEffort(3, 150, 2, 20, 8, 8, 2, ((2, 6, 4), (1, 4, 4), (1, 3)), 2),
+    'thorough': SearchEffort(2, 300, 3, 40, 24, 12, 4, ((2, 6, 4), (1, 4, 4), (1, 4), (1, 3)), 3),
 }
 
 
@@ -530,15 +531,22 @@ class Detector:
             if len(chosen) >= self.effort.descend_count:
                 break
         for match in verified:
-            if len(chosen) >= self.effort.descend_count + self.effort.extra_candidates:
+            if len(chosen) >= self.effort.descend_count + self.effort.descend_places:
                 break
             if _place(match[1]) not in places:
                 chosen.append(match)
                 places.add(_place(match[1]))
-        out = [Candidate(score, self._pose(u, view_index, roll, d))
-               for score, u, view_index, roll, d in (self._descend(pyramid, fine_responses, m) for m in chosen)]
-        out.sort(key=lambda c: -c.coarse_score)
-        return out[:self.effort.max_candidates]
+        descended = sorted((self._descend(pyramid, fine_responses, m) for m in chosen), key=lambda f: -f[0])
+        # Clutter can outscore the object here too: the best of each other place stays in.
+        kept = descended[:self.effort.max_candidates]
+        places = {_place(f[1]) for f in kept}
+        for match in descended[self.effort.max_candidates:]:
+            if len(kept) >= self.effort.max_candidates + self.effort.extra_candidates:
+                break
+            if _place(match[1]) not in places:
+                kept.append(match)
+                places.add(_place(match[1]))
+        return [Candidate(score, self._pose(u, view_index, roll, d)) for score, u, view_index, roll, d in kept]
 
     def _descend(self, pyramid, responses: dict, match: tuple) -> tuple:
         """One verified match checked a level finer again, against the trained views around its view (half
