@@ -235,6 +235,35 @@ def test_refinement_recovers_the_pose_from_a_perturbed_start():
     np.testing.assert_allclose(refined, T, atol=1e-8)
 
 
+def test_refinement_one_by_one_and_all_at_once_agree():
+    """Few poses are refined one by one in OpenCV's (rvec, tvec), many at once in arrays: the same
+    optimum (to the stopping tolerance), and each Jacobian the one by (dt, dtheta) at its result."""
+    import cv2
+
+    from ar_tracking.markers.pose import VECTORISED_FROM_POSES, refine_poses
+    rng = np.random.default_rng(4)
+    points = square_corners(0.1)
+    starts, pixels, truths = [], [], []
+    for _ in range(VECTORISED_FROM_POSES + 1):
+        T = make_transform(matrix_from_rpy(np.pi + rng.uniform(-0.6, 0.6), rng.uniform(-0.6, 0.6), rng.uniform(-3, 3)),
+                           [rng.uniform(-0.3, 0.3), rng.uniform(-0.2, 0.2), rng.uniform(0.4, 2.5)])
+        truths.append(T)
+        pixels.append(project(T, points, PINHOLE.K) + rng.normal(0, 0.3, (4, 2)))
+        starts.append(apply_increment(T, rng.normal(0, [0.005] * 3 + [0.02] * 3)))
+    rvecs = np.array([cv2.Rodrigues(T[:3, :3])[0].ravel() for T in starts])
+    tvecs = np.array([T[:3, 3] for T in starts])
+    batch = np.repeat(points[None], len(starts), axis=0), np.array(pixels)
+    together = refine_poses(rvecs, tvecs, *batch, PINHOLE.K)
+    for k in range(len(starts)):
+        alone = refine_poses(rvecs[k:k + 1], tvecs[k:k + 1], batch[0][k:k + 1], batch[1][k:k + 1], PINHOLE.K)
+        for T, residuals, J, cost in (alone, [part[k:k + 1] for part in together]):
+            np.testing.assert_allclose(residuals[0], project(T[0], points, PINHOLE.K) - pixels[k], atol=1e-9)
+            np.testing.assert_allclose(J[0], reprojection_jacobian(T[0], points, PINHOLE.K), rtol=1e-9, atol=1e-6)
+            assert cost[0] == pytest.approx(np.sum(residuals**2), rel=1e-9)
+        # Both stop within 1e-3 px of the optimum: their corners agree to a few thousandths.
+        assert np.abs(project(alone[0][0], points, PINHOLE.K) - project(together[0][k], points, PINHOLE.K)).max() < 5e-3
+
+
 def test_ippe_branches_follow_the_evidence_not_the_frame():
     """Two solutions 20 deg apart whose order by reprojection is a coin toss frame by frame, the
     true one reprojecting better on average (the wrong one is better in 30 % of frames): the

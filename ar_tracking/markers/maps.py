@@ -30,7 +30,7 @@ import yaml
 from ar_tracking.geometry.transforms import make_transform, matrix_from_rpy, transform_points
 from ar_tracking.markers import MarkerConfigError
 from ar_tracking.markers.dictionaries import MarkerDictionary
-from ar_tracking.markers.pose import (IppeBranches, PoseSolution, ippe_planar, ippe_square, project, refine_pose,
+from ar_tracking.markers.pose import (IppeBranches, PoseSolution, ippe_planar, lone_marker_poses, project, refine_pose,
                                       square_corners)
 
 
@@ -244,13 +244,9 @@ def locate_map(marker_map: MarkerMap, ideal_corners: dict, K: np.ndarray, branch
         return None
     if len(visible) == 1:
         marker_id = visible[0]
-        points, pixels = marker_map.markers[marker_id], ideal_corners[marker_id]
-        if marker_map.plain_square_size_m:
-            solutions = ippe_square(pixels, marker_map.plain_square_size_m, K)
-        else:
-            solutions = ippe_planar(points, pixels, K)
-        chosen, ambiguous = branches.choose(solutions, sigma_px)
-        return MapPose(chosen.T_camera_target, [marker_id], [], ambiguous)
+        rvecs, tvecs, ambiguous, _ = lone_marker_poses([marker_map.markers[marker_id]], [ideal_corners[marker_id]], K,
+                                                    [branches], [sigma_px], [bool(marker_map.plain_square_size_m)])
+        return MapPose(make_transform(cv2.Rodrigues(rvecs[0])[0], tvecs[0]), [marker_id], [], ambiguous[0])
 
     hypotheses: list[PoseSolution] = []
     for marker_id in visible:

@@ -13,13 +13,14 @@ corner noise sigma (px) per coordinate the covariance is sigma^2 (J^T J)^-1, J t
 reprojection Jacobian at the refined pose (``pose_covariances`` also takes correlated corner
 noise, as edge-fitted corners have).
 """
+import math
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
 from ar_tracking.camera.model import CameraModel
-from ar_tracking.geometry.transforms import make_transform, rotvec_to_matrix
+from ar_tracking.geometry.transforms import make_transform, matrix_to_quat_xyzw
 
 
 def square_corners(size_m: float) -> np.ndarray:
@@ -61,6 +62,13 @@ class IdealPinhole:
 class PoseSolution:
     T_camera_target: np.ndarray
     rms_px: float
+    # The rotation as a unit quaternion (x, y, z, w) of Python floats, where the solver gave it.
+    quat: tuple | None = None
+
+    def quaternion(self) -> tuple:
+        if self.quat is None:
+            self.quat = tuple(matrix_to_quat_xyzw(self.T_camera_target[:3, :3]).tolist())
+        return self.quat
 
 
 def project_camera_points(points_camera: np.ndarray, K: np.ndarray) -> np.ndarray:
@@ -73,146 +81,293 @@ def project(T_camera_target: np.ndarray, points: np.ndarray, K: np.ndarray) -> n
     return project_camera_points(points_camera, K)
 
 
-def _batch_jacobian(rotated: np.ndarray, pc: np.ndarray, K: np.ndarray) -> np.ndarray:
-    """(M, 2N, 6) derivative of ideal pixels by (dt, dtheta); rotated = R p, pc = R p + t, (M, N, 3).
+# The skew matrices [v]x of a batch of vectors (M, 3) are (v @ _SKEW).reshape(M, 3, 3).
+_SKEW = np.array([[0, 0, 0, 0, 0, -1, 0, 1, 0], [0, 0, 1, 0, 0, 0, -1, 0, 0], [0, -1, 0, 1, 0, 0, 0, 0, 0]], float)
+_EYE3, _EYE6 = np.eye(3), np.eye(6)
+# Keeps 0 / 0 out of the batched rotation map: a zero rotation vector has its limit there.
+_TINY = 1e-300
+# From this many poses the array forms (~150 us a Gauss-Newton step for any count up to twenty
+# on this machine: numpy's cost per call does not grow with M) beat OpenCV pose by pose.
+VECTORISED_FROM_POSES = 5
 
-    With v the row of d(pixel)/d(pc), the rotation part is v^T (-[Rp]x) = (Rp x v)^T,
-    written out: this runs once per Gauss-Newton step of every marker.
-    """
-    m, n = pc.shape[:2]
-    inv_z = 1.0 / pc[..., 2]
-    A = K[0, 0] * inv_z
-    B = -A * pc[..., 0] * inv_z
-    C = K[1, 1] * inv_z
-    D = -C * pc[..., 1] * inv_z
-    a1, a2, a3 = rotated[..., 0], rotated[..., 1], rotated[..., 2]
-    zero = np.zeros_like(A)
-    J = np.stack([A, zero, B, a2 * B, a3 * A - a1 * B, -a2 * A,
-                  zero, C, D, a2 * D - a3 * C, -a1 * D, a1 * C], axis=-1)
-    return J.reshape(m, 2 * n, 6)
+
+def exp_so3(rotvecs: np.ndarray) -> np.ndarray:
+    """(M, 3) rotation vectors -> (M, 3, 3) rotation matrices, through unit quaternions
+    (half-angle terms: exact down to a zero rotation); few, through cv2.Rodrigues."""
+    if len(rotvecs) < VECTORISED_FROM_POSES:
+        return np.array([cv2.Rodrigues(w)[0] for w in rotvecs])
+    theta = np.sqrt(np.einsum('mi,mi->m', rotvecs, rotvecs))
+    half = 0.5 * theta
+    V = (((np.sin(half) / np.maximum(theta, _TINY))[:, None] * rotvecs) @ _SKEW).reshape(-1, 3, 3)
+    return _EYE3 + 2.0 * (np.cos(half)[:, None, None] * V + V @ V)
+
+
+def rotvec_to_quat(rotvec) -> tuple:
+    """A rotation vector (3 floats) -> unit quaternion (x, y, z, w) of Python floats."""
+    x, y, z = rotvec
+    theta = math.sqrt(x * x + y * y + z * z)
+    k = math.sin(0.5 * theta) / theta if theta > 0.0 else 0.5
+    return k * x, k * y, k * z, math.cos(0.5 * theta)
+
+
+def _rvec_to_left_perturbation(rotvec) -> np.ndarray:
+    """(6, 6) B with J B = the Jacobian by (dt, dtheta) for J by OpenCV's (rvec, tvec): a left
+    perturbation dtheta of exp(r) is r + J_l(r)^-1 dtheta, J_l the left Jacobian of SO(3)."""
+    x, y, z = rotvec
+    t2 = x * x + y * y + z * z
+    if t2 < 1e-8:
+        b = 1.0 / 12.0 + t2 / 720.0
+    else:
+        theta = math.sqrt(t2)
+        b = 1.0 / t2 - (1.0 + math.cos(theta)) / (2.0 * theta * math.sin(theta))
+    # J_l^-1 = I - [r]x / 2 + b [r]x^2, with [r]x^2 = r r^T - |r|^2 I.
+    d = 1.0 - b * t2
+    return np.array([[0.0, 0.0, 0.0, d + b * x * x, 0.5 * z + b * x * y, -0.5 * y + b * x * z],
+                     [0.0, 0.0, 0.0, -0.5 * z + b * x * y, d + b * y * y, 0.5 * x + b * y * z],
+                     [0.0, 0.0, 0.0, 0.5 * y + b * x * z, -0.5 * x + b * y * z, d + b * z * z],
+                     [1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                     [0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
+                     [0.0, 0.0, 1.0, 0.0, 0.0, 0.0]])
+
+
+# The reprojection Jacobian by (dt, dtheta) of a point at pc = a + t (a = R p), scaled row by
+# row by f / z, is E + a L_base + (x / z, y / z) (S + a L_slope) (see ``_project``): the rows
+# d(u)/.. = [1, 0, -x', -x' a2, a3 + x' a1, -a2] and d(v)/.. = [0, 1, -y', -a3 - y' a2, y' a1, a1].
+_JACOBIAN_CONSTANT = np.array([[1.0, 0, 0, 0, 0, 0], [0, 1.0, 0, 0, 0, 0]])
+_JACOBIAN_SLOPE = np.array([0, 0, -1.0, 0, 0, 0])
+# L_base for u (columns 0-5) and v (6-11), then L_slope (12-17); rows: a1, a2, a3.
+_JACOBIAN_LINEAR = np.array([[0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0],
+                             [0, 0, 0, 0, 0, -1, 0, 0, 0, 0, 0, 0, 0, 0, 0, -1, 0, 0],
+                             [0, 0, 0, 0, 1, 0, 0, 0, 0, -1, 0, 0, 0, 0, 0, 0, 0, 0]], float)
+
+
+def _project(R: np.ndarray, t: np.ndarray, points: np.ndarray, f: np.ndarray, c: np.ndarray):
+    """M poses R (M, 3, 3), t (M, 3) of the points (M, N, 3) through focal lengths f and
+    principal point c: ideal pixels (M, N, 2), their Jacobian (M, 2N, 6) by (dt, dtheta),
+    and 1 / depth (M, N, 1). Few array operations: they run once per Gauss-Newton step."""
+    m, n = points.shape[:2]
+    rotated = points @ R.mT
+    pc = rotated + t[:, None]
+    inv_z = 1.0 / pc[..., 2:3]
+    xy = pc[..., :2] * inv_z
+    linear = rotated @ _JACOBIAN_LINEAR
+    J = (_JACOBIAN_CONSTANT + linear[..., :12].reshape(m, n, 2, 6)
+         + xy[..., None] * (linear[..., None, 12:] + _JACOBIAN_SLOPE)) * (inv_z * f)[..., None]
+    return xy * f + c, J.reshape(m, 2 * n, 6), inv_z
 
 
 def reprojection_jacobian(T_camera_target: np.ndarray, points: np.ndarray, K: np.ndarray) -> np.ndarray:
     """(2N, 6) derivative of the ideal pixels by (dt, dtheta) about the camera axes."""
-    rotated = points @ T_camera_target[:3, :3].T
-    return _batch_jacobian(rotated[None], (rotated + T_camera_target[:3, 3])[None], K)[0]
+    return _project(T_camera_target[None, :3, :3], T_camera_target[None, :3, 3], np.asarray(points, float)[None],
+                    K[[0, 1], [0, 1]], K[:2, 2])[1][0]
 
 
-def _residuals(T: np.ndarray, points: np.ndarray, pixels: np.ndarray, K: np.ndarray):
-    """(rotated (M, N, 3), camera points (M, N, 3), residuals (M, N, 2)) of M poses."""
-    rotated = points @ T[:, :3, :3].transpose(0, 2, 1)
-    pc = rotated + T[:, None, :3, 3]
-    residuals = pc[..., :2] / pc[..., 2:3] * np.array([K[0, 0], K[1, 1]]) + np.array([K[0, 2], K[1, 2]]) - pixels
-    return rotated, pc, residuals
-
-
-# Below this many poses OpenCV's LM (C++, ~80 us per pose) beats the vectorised Gauss-Newton
-# (~240 us for one pose, ~900 us for twenty: numpy's per-call cost does not grow with M).
-VECTORISED_FROM_POSES = 3
-
-
-def refine_poses(T: np.ndarray, points: np.ndarray, pixels: np.ndarray, K: np.ndarray, iterations: int = 10,
-                 tolerance_px: float = 1e-3):
+def refine_poses(rvecs: np.ndarray, tvecs: np.ndarray, points: np.ndarray, pixels: np.ndarray, K: np.ndarray,
+                 iterations: int = 10, tolerance_px: float = 1e-3):
     """Minimise the reprojection error of M poses, each from its closed-form start.
 
-    T (M, 4, 4), points (M, N, 3), pixels (M, N, 2). Returns (T, residuals (M, N, 2),
-    J (M, 2N, 6)) at the result: the covariance needs them. Few poses go one by one through
-    OpenCV's LM (solvePnPRefineLM); many go through ``_gauss_newton`` all at once. A pose stops
-    when its step moves its corners by less than ``tolerance_px`` (1e-3 px is under 1 % of
-    its standard deviation at 0.2 px corner noise).
+    Poses as OpenCV's rotation vectors and translations (M, 3), points (M, N, 3), pixels
+    (M, N, 2). Returns (T (M, 4, 4), residuals (M, N, 2), J (M, 2N, 6), their sums of
+    squares (M,)) at the result, J by (dt, dtheta) as the covariance needs it. Gauss-Newton:
+    a step is kept only where it lowers the cost; a pose whose step is refused, or whose step
+    would move its corners by less than ``tolerance_px`` rms (1e-3 px is under 1 % of their
+    standard deviation at 0.2 px corner noise), stops there. From IPPE's start that is one to
+    four steps. Few poses go one by one (``_gauss_newton_one``: OpenCV's projectPoints gives
+    residuals and Jacobian in one call, where solvePnPRefineLM spends ~30 us per iteration),
+    many all at once (``_gauss_newton``).
     """
-    if len(T) >= VECTORISED_FROM_POSES:
-        return _gauss_newton(np.array(T, dtype=float), points, pixels, K, iterations, tolerance_px)
-    # OpenCV's EPS criterion is on the parameter step: the tolerance over the pixel scale.
-    criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, iterations, tolerance_px / K[0, 0])
-    out = np.array(T, dtype=float)
-    for k in range(len(out)):
-        rvec = cv2.Rodrigues(out[k, :3, :3])[0]
-        tvec = out[k, :3, 3].reshape(3, 1).copy()
-        rvec, tvec = cv2.solvePnPRefineLM(points[k], pixels[k], K, None, rvec, tvec, criteria=criteria)
-        R = cv2.Rodrigues(rvec)[0]
-        if np.all(points[k] @ R[2] + tvec[2, 0] > 0):  # a refinement behind the camera keeps the start
-            out[k, :3, :3], out[k, :3, 3] = R, tvec.reshape(3)
-    rotated, pc, residuals = _residuals(out, points, pixels, K)
-    return out, residuals, _batch_jacobian(rotated, pc, K)
+    m = len(points)
+    if m >= VECTORISED_FROM_POSES:
+        R, t, residuals, J, cost = _gauss_newton(exp_so3(np.asarray(rvecs, float)), np.array(tvecs, dtype=float),
+                                                 np.asarray(points, float), np.asarray(pixels, float), K,
+                                                 iterations, tolerance_px)
+    else:
+        R, t, residuals, J, cost = (np.array(part) for part in zip(*(
+            _gauss_newton_one(r, t_k, P, X, K, iterations, tolerance_px)
+            for r, t_k, P, X in zip(rvecs, tvecs, points, pixels))))
+    T = np.zeros((m, 4, 4))
+    T[:, :3, :3], T[:, :3, 3], T[:, 3, 3] = R, t, 1.0
+    return T, residuals, J, cost
 
 
-def _gauss_newton(out: np.ndarray, points: np.ndarray, pixels: np.ndarray, K: np.ndarray, iterations: int,
-                  tolerance_px: float):
-    """Gauss-Newton on M poses at once. The Jacobian each step needs is the one the covariance
-    needs at the end. A step is kept only where it lowers the cost and keeps every point in
-    front of the camera. GN converges only linearly on noisy corners: the stop is on the
-    corners' motion (rms of J delta), a fixed step in m and rad cost ten iterations."""
-    rotated, pc, residuals = _residuals(out, points, pixels, K)
+def _gauss_newton_one(rvec: np.ndarray, tvec: np.ndarray, points: np.ndarray, pixels: np.ndarray, K: np.ndarray,
+                      iterations: int, tolerance_px: float):
+    """One pose in OpenCV's (rvec, tvec) with QR steps: (R, t, residuals, J by (dt, dtheta),
+    cost). A result with a point behind the camera keeps the start."""
+    start = rvec, tvec
+    projected, jacobian = cv2.projectPoints(points, rvec, tvec, K, None)
+    residuals = projected.reshape(-1, 2) - pixels
+    cost = np.vdot(residuals, residuals)
+    start_fit = jacobian, residuals, cost
+    limit = tolerance_px**2 * len(points)
+    for k in range(iterations):
+        J = jacobian[:, :6]  # by (rvec, tvec)
+        # The least-squares step of the linearised residuals; J delta is how the corners would
+        # move (the first step, from a closed-form start, is always tried).
+        solved, delta = cv2.solve(J, residuals.reshape(-1, 1), flags=cv2.DECOMP_QR)
+        if not solved:
+            break
+        if k:
+            moved = J @ delta
+            if np.vdot(moved, moved) <= limit:
+                break
+        c_rvec, c_tvec = rvec - delta[:3, 0], tvec - delta[3:, 0]
+        c_projected, c_jacobian = cv2.projectPoints(points, c_rvec, c_tvec, K, None)
+        c_residuals = c_projected.reshape(-1, 2) - pixels
+        c_cost = np.vdot(c_residuals, c_residuals)
+        if c_cost > cost:
+            break
+        rvec, tvec, jacobian, residuals, cost = c_rvec, c_tvec, c_jacobian, c_residuals, c_cost
+    # d(u)/d(tvec x) = fx / z: every point in front of the camera where it is positive.
+    if rvec is not start[0] and jacobian[::2, 3].min() <= 0:
+        (rvec, tvec), (jacobian, residuals, cost) = start, start_fit
+    return (cv2.Rodrigues(rvec)[0], tvec, residuals, jacobian[:, :6] @ _rvec_to_left_perturbation(rvec.tolist()),
+            cost)
+
+
+def _gauss_newton(R: np.ndarray, t: np.ndarray, points: np.ndarray, pixels: np.ndarray, K: np.ndarray,
+                  iterations: int, tolerance_px: float):
+    """M poses R (M, 3, 3), t (M, 3) in one set of array operations: (R, t, residuals, J, cost).
+    The Jacobian each step needs is the one the covariance needs at the end. A candidate
+    with a point behind the camera is refused."""
+    m, n = points.shape[:2]
+    f, c = K[[0, 1], [0, 1]], K[:2, 2]
+    projected, J, _ = _project(R, t, points, f, c)
+    residuals = projected - pixels
     cost = np.einsum('mnk,mnk->m', residuals, residuals)
-    J = _batch_jacobian(rotated, pc, K)
+    active = np.ones(m, dtype=bool)
     for _ in range(iterations):
-        H = J.transpose(0, 2, 1) @ J
-        g = J.transpose(0, 2, 1) @ residuals.reshape(len(out), -1, 1)
+        Jt = J.mT
+        H = Jt @ J
+        g = Jt @ residuals.reshape(m, -1, 1)
         # A tiny ridge keeps a degenerate view (all points on a line) solvable.
-        delta = -np.linalg.solve(H + 1e-12 * np.trace(H, axis1=1, axis2=2)[:, None, None] * np.eye(6), g)[..., 0]
-        moved_px_sq = np.einsum('mi,mij,mj->m', delta, H, delta) / points.shape[1]
-        moving = moved_px_sq > tolerance_px**2
-        if not moving.any():
+        delta = np.linalg.solve(H + (1e-12 * H.trace(axis1=1, axis2=2))[:, None, None] * _EYE6, g)[..., 0]
+        # |J delta|^2 = g . delta: how far the step would move the corners, squared and summed.
+        active &= np.einsum('mi,mi->m', g[..., 0], delta) > tolerance_px**2 * n
+        if not active.any():
             break
-        candidate = out.copy()
-        for k in np.flatnonzero(moving):
-            candidate[k, :3, :3] = rotvec_to_matrix(delta[k, 3:]) @ out[k, :3, :3]
-            candidate[k, :3, 3] += delta[k, :3]
-        c_rotated, c_pc, c_residuals = _residuals(candidate, points, pixels, K)
+        c_R = exp_so3(-delta[:, 3:]) @ R
+        c_t = t - delta[:, :3]
+        c_projected, c_J, c_inv_z = _project(c_R, c_t, points, f, c)
+        c_residuals = c_projected - pixels
         c_cost = np.einsum('mnk,mnk->m', c_residuals, c_residuals)
-        better = moving & (c_cost <= cost) & np.all(c_pc[..., 2] > 0, axis=1)
-        if not better.any():
+        active &= (c_cost <= cost) & (c_inv_z.min(axis=(1, 2)) > 0)
+        if active.all():
+            R, t, J, residuals, cost = c_R, c_t, c_J, c_residuals, c_cost
+        elif active.any():
+            R[active], t[active], J[active], residuals[active], cost[active] = \
+                c_R[active], c_t[active], c_J[active], c_residuals[active], c_cost[active]
+        else:
             break
-        out[better], rotated[better], pc[better] = candidate[better], c_rotated[better], c_pc[better]
-        residuals[better], cost[better] = c_residuals[better], c_cost[better]
-        J[better] = _batch_jacobian(rotated[better], pc[better], K)
-    return out, residuals, J
+    return R, t, residuals, J, cost
 
 
 def refine_pose(T_camera_target: np.ndarray, points: np.ndarray, pixels: np.ndarray, K: np.ndarray,
                 iterations: int = 10, tolerance_px: float = 1e-3):
-    """One pose: see ``refine_poses``; returns (T, residuals (N, 2), J (2N, 6))."""
-    T, residuals, J = refine_poses(T_camera_target[None], np.asarray(points, float)[None],
-                                   np.asarray(pixels, float)[None], K, iterations, tolerance_px)
+    """One pose from a 4x4 start: see ``refine_poses``; returns (T, residuals (N, 2), J (2N, 6))."""
+    T, residuals, J, _ = refine_poses(cv2.Rodrigues(np.ascontiguousarray(T_camera_target[:3, :3]))[0].reshape(1, 3),
+                                      T_camera_target[None, :3, 3], np.asarray(points, float)[None],
+                                      np.asarray(pixels, float)[None], K, iterations, tolerance_px)
     return T[0], residuals[0], J[0]
 
 
 def pose_covariances(J: np.ndarray, corner_covariance: np.ndarray) -> np.ndarray:
     """Pose covariance in ROS order of least-squares poses: (M, 2N, 6) Jacobians and the
-    (M, 2N, 2N) covariance of the corners they were fitted to.
+    covariance of the corners they were fitted to, (M, 2N, 2N), or (M,) variances of
+    independent corner noise.
 
     The fit is unweighted, so its covariance is the sandwich H^-1 J^T C J H^-1 (H = J^T J),
     which is sigma^2 H^-1 for independent corner noise C = sigma^2 I. A pseudo-inverse keeps
     a degenerate view finite.
     """
-    H = np.einsum('mki,mkj->mij', J, J)
-    try:
-        H_inv = np.linalg.inv(H)
-    except np.linalg.LinAlgError:
-        H_inv = np.linalg.pinv(H)
-    cov = H_inv @ (J.transpose(0, 2, 1) @ corner_covariance @ J) @ H_inv
-    return 0.5 * (cov + cov.transpose(0, 2, 1))
+    Jt = J.mT
+    H = Jt @ J
+    if len(H) < VECTORISED_FROM_POSES:
+        # OpenCV, pose by pose: np.linalg's cost per call is most of the time for a few poses.
+        H_inv = np.array([_invert_6x6(h) for h in H])
+    else:
+        try:
+            H_inv = np.linalg.inv(H)
+        except np.linalg.LinAlgError:
+            H_inv = np.linalg.pinv(H)
+    if corner_covariance.ndim == 1:
+        cov = corner_covariance[:, None, None] * H_inv
+    else:
+        cov = H_inv @ (Jt @ corner_covariance @ J) @ H_inv
+    return 0.5 * (cov + cov.mT)
 
 
-def _solutions(rvecs, tvecs, errors) -> list[PoseSolution]:
-    out = [PoseSolution(make_transform(cv2.Rodrigues(r)[0], t.reshape(3)), float(e))
-           for r, t, e in zip(rvecs, tvecs, np.asarray(errors).reshape(-1))]
+def _invert_6x6(H: np.ndarray) -> np.ndarray:
+    """Inverse of a positive definite H, pseudo-inverse of a degenerate one."""
+    ok, H_inv = cv2.invert(H, flags=cv2.DECOMP_CHOLESKY)
+    return H_inv if ok else cv2.invert(H, flags=cv2.DECOMP_SVD)[1]
+
+
+def _ippe(points: np.ndarray, pixels: np.ndarray, K: np.ndarray, flags: int) -> list[PoseSolution]:
+    """IPPE's two solutions of a planar point set (N, 3) seen at (N, 2) ideal pixels, best first."""
+    _, rvecs, tvecs, errors = cv2.solvePnPGeneric(points, pixels, K, None, flags=flags)
+    out = []
+    for rvec, tvec, error in zip(rvecs, tvecs, errors.ravel().tolist()):
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = cv2.Rodrigues(rvec)[0], tvec.ravel()
+        out.append(PoseSolution(T, error, rotvec_to_quat(rvec.ravel().tolist())))
     return sorted(out, key=lambda s: s.rms_px)
 
 
 def ippe_square(pixels: np.ndarray, size_m: float, K: np.ndarray) -> list[PoseSolution]:
     """Both IPPE solutions of one square marker, best reprojection first."""
-    _, rvecs, tvecs, errors = cv2.solvePnPGeneric(square_corners(size_m), np.asarray(pixels, np.float64), K, None,
-                                                  flags=cv2.SOLVEPNP_IPPE_SQUARE)
-    return _solutions(rvecs, tvecs, errors)
+    return _ippe(square_corners(size_m), np.asarray(pixels, np.float64), K, cv2.SOLVEPNP_IPPE_SQUARE)
 
 
 def ippe_planar(points: np.ndarray, pixels: np.ndarray, K: np.ndarray) -> list[PoseSolution]:
     """Both IPPE solutions of any coplanar point set (a marker of a map), best first."""
-    _, rvecs, tvecs, errors = cv2.solvePnPGeneric(np.asarray(points, np.float64), np.asarray(pixels, np.float64), K,
-                                                  None, flags=cv2.SOLVEPNP_IPPE)
-    return _solutions(rvecs, tvecs, errors)
+    return _ippe(np.asarray(points, np.float64), np.asarray(pixels, np.float64), K, cv2.SOLVEPNP_IPPE)
+
+
+def lone_marker_poses(points, pixels, K: np.ndarray, branches: list, sigma_px: list, squares: list):
+    """Poses of M lone markers from their corners (4, 3) and ideal pixels (4, 2) (sequences
+    of M), IPPE's two solutions of each told apart by its target's ``branches`` with its
+    corner noise ``sigma_px``: rotation vectors (M, 3), translations (M, 3), whether each is
+    still ambiguous, and whether it is finite (IPPE on degenerate corners is not).
+    ``squares[k]``: marker k's corners are ``square_corners`` (IPPE's square solver applies)."""
+    found = [cv2.solvePnPGeneric(P, X, K, None, flags=cv2.SOLVEPNP_IPPE_SQUARE if square else cv2.SOLVEPNP_IPPE)[1:]
+             for P, X, square in zip(points, pixels, squares)]
+    # Python floats from here, 14 a marker (two rvecs, two tvecs, two errors): a few numbers
+    # per marker, where numpy's cost per call would dominate.
+    values = np.concatenate([v for rvecs, tvecs, errors in found for v in (*rvecs, *tvecs, errors)]).ravel().tolist()
+    poses, ambiguous = [], []
+    for k, (b, sigma, P) in enumerate(zip(branches, sigma_px, points)):
+        v = values[14 * k:14 * k + 14]
+        scale = len(P) / (2.0 * sigma**2)
+        chosen, a = b.choose_quats([rotvec_to_quat(v[0:3]), rotvec_to_quat(v[3:6])],
+                                   [scale * v[12] ** 2, scale * v[13] ** 2])
+        poses.append(v[3 * chosen:3 * chosen + 3] + v[6 + 3 * chosen:9 + 3 * chosen])
+        ambiguous.append(a)
+    finite = [math.isfinite(sum(pose)) for pose in poses]
+    poses = np.array(poses).reshape(-1, 6)
+    return poses[:, :3], poses[:, 3:], ambiguous, finite
+
+
+def _quat_angle(a: tuple, b: tuple) -> float:
+    """Angle (rad) between the rotations of two unit quaternions: 2 acos |a . b|."""
+    return 2.0 * math.acos(min(abs(a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3]), 1.0))
+
+
+def _slerp(a: tuple, b: tuple, fraction: float) -> tuple:
+    """The rotation ``fraction`` of the way from a to b along the shorter geodesic, i.e.
+    a exp(fraction log(a^-1 b))."""
+    (ax, ay, az, aw), (bx, by, bz, bw) = a, b
+    dot = ax * bx + ay * by + az * bz + aw * bw
+    if dot < 0.0:
+        bx, by, bz, bw, dot = -bx, -by, -bz, -bw, -dot
+    angle = math.acos(min(dot, 1.0))
+    if angle < 1e-6:
+        w_a, w_b = 1.0 - fraction, fraction
+    else:
+        w_a, w_b = math.sin((1.0 - fraction) * angle) / math.sin(angle), math.sin(fraction * angle) / math.sin(angle)
+    x, y, z, w = w_a * ax + w_b * bx, w_a * ay + w_b * by, w_a * az + w_b * bz, w_a * aw + w_b * bw
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    return x / norm, y / norm, z / norm, w / norm
 
 
 class IppeBranches:
@@ -225,53 +380,53 @@ class IppeBranches:
     frontal marker; summed over frames the true branch stands out. Where the two solutions
     nearly coincide (closer than ``merge_deg``), or where the target turned more than
     ``max_jump_deg`` since the last frame, the past tells nothing: the sums restart from zero.
+    Rotations are unit quaternions of Python floats here: a handful of them per frame,
+    where numpy's cost per call would be most of the time.
     """
 
     def __init__(self, memory_frames: float = 10.0, merge_deg: float = 4.0, decision_margin: float = 2.0,
                  smoothing: float = 0.3, max_jump_deg: float = 45.0):
-        self.max_jump_deg = float(max_jump_deg)
+        self.max_jump = math.radians(max_jump_deg)
         self.decay = 1.0 - 1.0 / max(float(memory_frames), 1.0)
         self.smoothing = float(smoothing)
-        self.merge_deg = float(merge_deg)
+        self.merge = math.radians(merge_deg)
         self.decision_margin = float(decision_margin)
         self.reset()
 
     def reset(self) -> None:
         self._tracks = None
-        self._scores = np.zeros(2)
+        self._scores = (0.0, 0.0)
 
     def choose(self, solutions: list[PoseSolution], sigma_px: float, points: int = 4):
         """The solution to keep, and whether the evidence so far leaves it ambiguous."""
         if len(solutions) < 2:
             self.reset()
             return solutions[0], False
-        pair = solutions[:2]
-        rotations = np.stack([s.T_camera_target[:3, :3] for s in pair])
-        costs = np.array([points * s.rms_px**2 / (2.0 * sigma_px**2) for s in pair])
+        k, ambiguous = self.choose_quats([s.quaternion() for s in solutions[:2]],
+                                         [points * s.rms_px**2 / (2.0 * sigma_px**2) for s in solutions[:2]])
+        return solutions[k], ambiguous
+
+    def choose_quats(self, pair: list, costs: list) -> tuple[int, bool]:
+        """``choose`` on the two solutions' unit quaternions and their costs
+        (points * rms^2 / (2 sigma^2)): which one to keep (0 or 1), and whether it is ambiguous."""
         order = (0, 1)
-        reset = self._tracks is None or _angles_deg(rotations[:1], rotations[1:])[0, 0] < self.merge_deg
+        reset = self._tracks is None or _quat_angle(*pair) < self.merge
         if not reset:
-            jumps = _angles_deg(self._tracks, rotations)  # [track, solution]
-            straight, swapped = (jumps[0, 0], jumps[1, 1]), (jumps[0, 1], jumps[1, 0])
-            order = (0, 1) if sum(straight) <= sum(swapped) else (1, 0)
+            (a00, a01), (a10, a11) = [[_quat_angle(track, q) for q in pair] for track in self._tracks]
+            order = (0, 1) if a00 + a11 <= a01 + a10 else (1, 0)
             # A jump no motion between two frames explains: the past says nothing about this pose.
-            reset = min(max(straight), max(swapped)) > self.max_jump_deg
+            reset = min(max(a00, a11), max(a01, a10)) > self.max_jump
         if reset:
-            self._scores = np.zeros(2)
-            self._tracks = rotations[list(order)]
+            self._scores = (0.0, 0.0)
+            self._tracks = (pair[order[0]], pair[order[1]])
         else:
             # Smoothed on SO(3): one frame's rotation of a small marker is too noisy to pair by.
-            self._tracks = np.stack([track @ cv2.Rodrigues(self.smoothing * cv2.Rodrigues(track.T @ rotations[k])[0])[0]
-                                     for track, k in zip(self._tracks, order)])
-        self._scores = self.decay * self._scores + costs[list(order)]
-        winner = int(np.argmin(self._scores))
-        return pair[order[winner]], abs(self._scores[0] - self._scores[1]) < self.decision_margin
-
-
-def _angles_deg(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """Rotation angles between every A[i] and B[j] (from the trace: precise enough for thresholds)."""
-    cos = (np.einsum('iab,jab->ij', A, B) - 1.0) / 2.0
-    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+            self._tracks = (_slerp(self._tracks[0], pair[order[0]], self.smoothing),
+                            _slerp(self._tracks[1], pair[order[1]], self.smoothing))
+        first, second = self._scores
+        self._scores = (self.decay * first + costs[order[0]], self.decay * second + costs[order[1]])
+        winner = 0 if self._scores[0] <= self._scores[1] else 1
+        return order[winner], abs(self._scores[0] - self._scores[1]) < self.decision_margin
 
 
 class CornerNoise:
@@ -296,12 +451,13 @@ class CornerNoise:
         self._sum_sq = 0.0
         self._dof = 0.0
 
-    def update(self, residuals: np.ndarray, parameters: int = 6) -> None:
-        dof = residuals.size - parameters
+    def update(self, sum_sq: float, values: int, parameters: int = 6) -> None:
+        """Add one fit's residuals: their sum of squares and how many coordinates they are."""
+        dof = values - parameters
         if dof <= 0:
             return
         keep = self.forgetting ** dof
-        self._sum_sq = keep * self._sum_sq + float(np.sum(residuals**2))
+        self._sum_sq = keep * self._sum_sq + float(sum_sq)
         self._dof = keep * self._dof + dof
 
     @property
@@ -337,21 +493,23 @@ class CornerShrink:
         return bool(self.offset_px or self.inverse_px2 or self.sigma_px)
 
     @staticmethod
-    def geometry(corners: np.ndarray) -> tuple[np.ndarray, float]:
-        """Unit directions (4, 2) from the centre to each corner, and the mean side (px)."""
-        centred = corners - corners.mean(axis=0)
-        directions = centred / np.linalg.norm(centred, axis=1)[:, None]
-        side_px = float(np.mean(np.linalg.norm(corners - np.roll(corners, 1, axis=0), axis=1)))
+    def geometry(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Unit directions (..., 4, 2) from the centre to each corner, and the mean side (...,) in
+        px, of one marker's corners (4, 2) or of a stack of them (..., 4, 2)."""
+        centred = corners - corners.mean(axis=-2, keepdims=True)
+        directions = centred / np.linalg.norm(centred, axis=-1, keepdims=True)
+        side_px = np.mean(np.linalg.norm(corners - np.roll(corners, 1, axis=-2), axis=-1), axis=-1)
         return directions, side_px
 
-    def bias_px(self, side_px: float) -> float:
-        return self.offset_px + self.inverse_px2 / max(side_px, 1.0)
+    def bias_px(self, side_px):
+        return self.offset_px + self.inverse_px2 / np.maximum(side_px, 1.0)
 
     def correct(self, corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Corners (4, 2) moved out by the bias, and the 8x8 covariance of the radial residual."""
+        """Corners (..., 4, 2) moved out by the bias, and the (..., 8, 8) covariance of the radial residual."""
         directions, side_px = self.geometry(corners)
-        u = directions.reshape(-1)
-        return corners + self.bias_px(side_px) * directions, self.sigma_px**2 * np.outer(u, u)
+        u = directions.reshape(*directions.shape[:-2], 8)
+        return (corners + np.asarray(self.bias_px(side_px))[..., None, None] * directions,
+                self.sigma_px**2 * (u[..., :, None] * u[..., None, :]))
 
     @classmethod
     def fit(cls, detected: list, truth: list) -> 'CornerShrink':
@@ -361,7 +519,7 @@ class CornerShrink:
             directions, side_px = cls.geometry(np.asarray(true, float))
             # Inward is positive: the bias the correction undoes.
             radial.append(-float(np.mean(np.sum((np.asarray(found, float) - true) * directions, axis=1))))
-            sides.append(side_px)
+            sides.append(float(side_px))
         A = np.column_stack([np.ones(len(sides)), 1.0 / np.asarray(sides)])
         (offset, inverse), *_ = np.linalg.lstsq(A, np.asarray(radial), rcond=None)
         left = np.asarray(radial) - A @ [offset, inverse]
@@ -388,8 +546,8 @@ class CornerFloor:
         return bool(self.floor_px or self.scale_px or self.scale_inverse_px2)
 
     def covariance(self, corners: np.ndarray) -> np.ndarray:
-        """(8, 8) for one marker's corners (4, 2)."""
+        """(..., 8, 8) for one marker's corners (4, 2) or a stack of them (..., 4, 2)."""
         directions, side_px = CornerShrink.geometry(corners)
-        u = directions.reshape(-1)
-        scale = self.scale_px + self.scale_inverse_px2 / max(side_px, 1.0)
-        return self.floor_px**2 * np.eye(8) + scale**2 * np.outer(u, u)
+        u = directions.reshape(*directions.shape[:-2], 8)
+        scale = (self.scale_px + self.scale_inverse_px2 / np.maximum(side_px, 1.0))[..., None, None]
+        return self.floor_px**2 * np.eye(8) + scale**2 * (u[..., :, None] * u[..., None, :])

@@ -4,7 +4,9 @@ The node and the CLI both drive this class; it holds the per-target history used
 disambiguation (``IppeBranches``) and the corner noise used for the covariance.
 """
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
+import cv2
 import numpy as np
 
 from ar_tracking.camera.model import CameraModel
@@ -15,11 +17,12 @@ from ar_tracking.markers.dictionaries import resolve_dictionary
 from ar_tracking.markers.flow import CornerCarrier
 from ar_tracking.markers.maps import MarkerMap, TargetsConfig, load_targets_yaml, locate_map, single_marker
 from ar_tracking.markers.pose import (CornerFloor, CornerNoise, CornerShrink, IdealPinhole, IppeBranches,
-                                     pose_covariances, refine_poses)
+                                     lone_marker_poses, pose_covariances, refine_poses)
 from ar_tracking.markers.tools import ToolTracker
 from ar_tracking.targets import TrackedTarget
 
 UNKNOWN_ID_POLICIES = ('ignore', 'report')
+_EYE8 = np.eye(8)
 
 
 class MarkerInputError(ArTrackingError):
@@ -220,63 +223,109 @@ class MarkerTracker:
         self._last_seen_ns[name] = stamp_ns
         return branches
 
-    @staticmethod
-    def _corner_covariance(found: dict, inlier_ids: list, noise: CornerNoise, added_cov: dict) -> np.ndarray:
-        """Block-diagonal covariance of a target's inlier corners: what the edge fits measured
-        (corner_refinement 'edges'), else independent noise sigma^2 I; plus what is left of the
-        subpix shrink after its correction and the CornerFloor."""
-        blocks = [(noise.sigma_px**2 * np.eye(8) if found[i].corner_covariance is None
-                   else found[i].corner_covariance) + added_cov.get(i, 0.0) for i in inlier_ids]
-        out = np.zeros((8 * len(blocks), 8 * len(blocks)))
-        for k, block in enumerate(blocks):
-            out[8 * k:8 * k + 8, 8 * k:8 * k + 8] = block
+    def _corner_covariances(self, batch: list, detections: list, added) -> np.ndarray:
+        """(B, 2N, 2N) covariance of each target's inlier corners, block-diagonal by marker: what the
+        edge fits measured (corner_refinement 'edges'), else independent noise sigma^2 I; plus
+        ``added`` (P, 8, 8) per marker of the frame, what is left of the subpix shrink after its
+        correction and the CornerFloor."""
+        rows = [row for entry in batch for row in entry.rows]
+        sigma = np.array([entry.noise.sigma_px for entry in batch for _ in entry.rows])
+        if added is None and len(rows) == len(batch) and all(detections[r].corner_covariance is None for r in rows):
+            return sigma**2  # independent noise: pose_covariances takes the variances
+        blocks = sigma[:, None, None] ** 2 * _EYE8
+        for k, row in enumerate(rows):
+            if detections[row].corner_covariance is not None:
+                blocks[k] = detections[row].corner_covariance
+        if added is not None:
+            blocks = blocks + added[rows]
+        if len(rows) == len(batch):
+            return blocks
+        markers = len(batch[0].rows)
+        out = np.zeros((len(batch), 8 * markers, 8 * markers))
+        for j in range(markers):
+            out[:, 8 * j:8 * j + 8, 8 * j:8 * j + 8] = blocks[j::markers]
         return out
 
     def _poses(self, grouped: list, pinhole: IdealPinhole, stamp_ns: int) -> list[TrackedTarget]:
         """Locate every target, then refine all of them in batches of equal corner count."""
         if not grouped:
             return []
-        # One undistortion call for every corner of the frame.
-        ids = [(target, marker_id) for target, found in grouped for marker_id in found]
-        ideal_all = pinhole.ideal(np.concatenate([found[i].corners_px for (_, found) in grouped for i in found]))
-        ideal, added_cov = {}, {}
-        for k, (target, marker_id) in enumerate(ids):
-            corners = ideal_all[4 * k:4 * k + 4]
-            if self.shrink.active:  # on the undistorted corners: the lens barely changes a 0.1-0.4 px pull
-                corners, added_cov[marker_id] = self.shrink.correct(corners)
-            if self.floor.active:
-                added_cov[marker_id] = added_cov.get(marker_id, 0.0) + self.floor.covariance(corners)
-            ideal.setdefault(target.name, {})[marker_id] = corners
-        located = []
+        detections = [d for _, found in grouped for d in found.values()]
+        # One undistortion call for every corner of the frame, one call for each corner model.
+        ideal = pinhole.ideal(np.concatenate([d.corners_px for d in detections])).reshape(-1, 4, 2)
+        added = None
+        if self.shrink.active:  # on the undistorted corners: the lens barely changes a 0.1-0.4 px pull
+            ideal, added = self.shrink.correct(ideal)
+        if self.floor.active:
+            floor = self.floor.covariance(ideal)
+            added = floor if added is None else added + floor
+        lone, maps, row = [], {}, 0
         for target, found in grouped:
             noise = self._noise.get(target.name)
             if noise is None:
                 noise = self._noise[target.name] = CornerNoise(self.config.corner_sigma_px,
                                                                pooled=self.config.pool_corner_noise)
-            where = locate_map(target, ideal[target.name], pinhole.K, self._branches_of(target.name, stamp_ns),
-                               noise.pooled_sigma_px, self.config.inlier_threshold_px)
-            if where is not None and np.all(np.isfinite(where.T_camera_target)):
-                located.append((target, found, where, noise, *where.points_and_pixels(target, ideal[target.name])))
-        by_size = {}
-        for entry in located:
-            by_size.setdefault(len(entry[4]), []).append(entry)
+            if len(found) == 1:
+                lone.append((target, found, noise, row))
+            else:
+                row_of = dict(zip(found, range(row, row + len(found))))
+                corners = {i: ideal[r] for i, r in row_of.items()}
+                where = locate_map(target, corners, pinhole.K, self._branches_of(target.name, stamp_ns),
+                                   noise.pooled_sigma_px, self.config.inlier_threshold_px)
+                if where is not None and np.isfinite(where.T_camera_target).all():
+                    maps.setdefault(len(where.inlier_ids), []).append(
+                        (_Located(target, found, noise, where.inlier_ids, where.outlier_ids, where.ambiguous,
+                                  [row_of[i] for i in where.inlier_ids]),
+                         cv2.Rodrigues(np.ascontiguousarray(where.T_camera_target[:3, :3]))[0].ravel(),
+                         where.T_camera_target[:3, 3], *where.points_and_pixels(target, corners)))
+            row += len(found)
+        batches = []  # (targets, start rvecs, tvecs (B, 3), points (B, N, 3), ideal pixels (B, N, 2))
+        if lone:
+            # Targets with one marker in view, located together (maps.locate_map does the same for one).
+            rows = [r for *_, r in lone]
+            points = np.array([target.markers[next(iter(found))] for target, found, _, _ in lone])
+            pixels = ideal if len(rows) == len(ideal) else ideal[rows]
+            rvecs, tvecs, ambiguous, finite = lone_marker_poses(
+                points, pixels, pinhole.K, [self._branches_of(target.name, stamp_ns) for target, *_ in lone],
+                [noise.pooled_sigma_px for _, _, noise, _ in lone],
+                [bool(target.plain_square_size_m) for target, *_ in lone])
+            entries = [_Located(target, found, noise, list(found), [], a, [r])
+                       for (target, found, noise, r), a in zip(lone, ambiguous)]
+            if not all(finite):
+                entries = [e for e, ok in zip(entries, finite) if ok]
+                rvecs, tvecs, points, pixels = rvecs[finite], tvecs[finite], points[finite], pixels[finite]
+            if entries:
+                batches.append((entries, rvecs, tvecs, points, pixels))
+        for located in maps.values():
+            entries, *arrays = zip(*located)
+            batches.append((list(entries), *(np.array(a) for a in arrays)))
         tracked = []
-        for batch in by_size.values():
-            T, residuals, J = refine_poses(np.stack([e[2].T_camera_target for e in batch]),
-                                           np.stack([e[4] for e in batch]), np.stack([e[5] for e in batch]),
-                                           pinhole.K)
-            for (target, found, where, noise, _, _), r in zip(batch, residuals):
-                noise.update(r)
-            covariances = pose_covariances(J, np.stack([self._corner_covariance(e[1], e[2].inlier_ids, e[3], added_cov)
-                                                        for e in batch]))
-            for (target, found, where, noise, _, _), T_k, r, cov in zip(batch, T, residuals, covariances):
+        for batch, rvecs, tvecs, points, pixels in batches:
+            T, residuals, J, sum_sq = refine_poses(rvecs, tvecs, points, pixels, pinhole.K)
+            values = residuals[0].size
+            for entry, ss in zip(batch, sum_sq.tolist()):
+                entry.noise.update(ss, values)
+            covariances = pose_covariances(J, self._corner_covariances(batch, detections, added))
+            for e, T_k, cov, rms in zip(batch, T, covariances, np.sqrt(sum_sq / values).tolist()):
+                inliers = e.inlier_ids
                 tracked.append(TrackedTarget(
-                    name=target.name, stamp_ns=stamp_ns, T_camera_target=T_k, covariance=cov,
-                    target_id=where.inlier_ids[0] if target.kind == 'marker' else -1, size_m=target.size_m,
-                    score=len(where.inlier_ids) / len(target.markers), source='vision',
-                    corners_px=np.concatenate([found[i].corners_px for i in where.inlier_ids]),
-                    extra={'marker_ids': where.inlier_ids, 'outlier_ids': where.outlier_ids,
-                           'ambiguous': where.ambiguous,
-                           'carried_ids': [i for i in where.inlier_ids if found[i].source == 'flow'],
-                           'rms_px': float(np.sqrt(np.mean(r**2))), 'corner_sigma_px': noise.sigma_px}))
+                    name=e.target.name, stamp_ns=stamp_ns, T_camera_target=T_k, covariance=cov,
+                    target_id=inliers[0] if e.target.kind == 'marker' else -1, size_m=e.target.size_m,
+                    score=len(inliers) / len(e.target.markers), source='vision',
+                    corners_px=(e.found[inliers[0]].corners_px if len(inliers) == 1
+                                else np.concatenate([e.found[i].corners_px for i in inliers])),
+                    extra={'marker_ids': inliers, 'outlier_ids': e.outlier_ids, 'ambiguous': e.ambiguous,
+                           'carried_ids': [i for i in inliers if e.found[i].source == 'flow'],
+                           'rms_px': rms, 'corner_sigma_px': e.noise.sigma_px}))
         return tracked
+
+
+class _Located(NamedTuple):
+    """One target of the frame between its location and the joint refinement."""
+    target: MarkerMap
+    found: dict  # marker id -> Detection
+    noise: CornerNoise
+    inlier_ids: list
+    outlier_ids: list
+    ambiguous: bool
+    rows: list  # the inliers' rows in the frame's corner arrays
