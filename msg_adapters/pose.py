@@ -5,6 +5,7 @@ frame). Covariances are 6x6 in ROS order (x, y, z, rot_x, rot_y, rot_z); an all-
 covariance in a message means "unknown" and reads as None (None writes as zeros).
 """
 import math
+import struct
 from dataclasses import dataclass
 
 import numpy as np
@@ -70,13 +71,17 @@ def _read_covariance(values, what: str, field: str) -> np.ndarray | None:
     return cov.reshape(6, 6) if cov.any() else None
 
 
-def _write_covariance(cov, what: str) -> np.ndarray:
-    if cov is None:
-        return np.zeros(36)
-    cov = np.array(cov, dtype=float)  # a copy: the message must not share the caller's array
-    if cov.size != 36 or not np.all(np.isfinite(cov)):
+def _checked_covariance(cov, what: str) -> np.ndarray:
+    """36 finite values, or MessageError; the caller's array itself where it is one."""
+    cov = np.asarray(cov, dtype=float)
+    if cov.size != 36 or not np.isfinite(cov).all():
         raise MessageError(f'{what}: covariance needs 6x6 finite values, got shape {cov.shape}')
     return cov.reshape(-1)
+
+
+def _write_covariance(cov, what: str) -> np.ndarray:
+    # A copy: the message must not share the caller's array.
+    return np.zeros(36) if cov is None else _checked_covariance(cov, what).copy()
 
 
 def _check_transform(T, what: str) -> np.ndarray:
@@ -158,6 +163,33 @@ def pose_to_pose_with_covariance(pose: StampedPose, factory=RCLPY):
     set_pose_msg(msg.pose.pose, pose.T, what)
     msg.pose.covariance = _write_covariance(pose.covariance, what)
     return msg
+
+
+# Encapsulation (CDR, little endian), stamp sec and nanosec, frame_id length with its NUL.
+_CDR_HEADER = struct.Struct('<4siII')
+_CDR_LITTLE_ENDIAN = b'\x00\x01\x00\x00'
+_CDR_POSE = struct.Struct('<7d')
+_ZERO_COVARIANCE_CDR = bytes(36 * 8)
+
+
+def pose_with_covariance_to_cdr(pose: StampedPose) -> bytes:
+    """PoseWithCovarianceStamped serialized as a subscriber receives it (CDR, little endian),
+    for ``Publisher.publish``: a tracker publishing a pose per target every frame saves
+    building the message object and rclpy's field-by-field conversion of it."""
+    what = 'cannot write PoseWithCovarianceStamped'
+    T = _check_transform(pose.T, what)
+    covariance = _ZERO_COVARIANCE_CDR if pose.covariance is None else _checked_covariance(pose.covariance,
+                                                                                           what).tobytes()
+    frame = pose.frame_id.encode() + b'\x00'
+    sec, nanosec = divmod(int(pose.stamp_ns), 1_000_000_000)
+    try:
+        header = _CDR_HEADER.pack(_CDR_LITTLE_ENDIAN, sec, nanosec, len(frame)) + frame
+    except struct.error:
+        raise MessageError(f'{what}: stamp {pose.stamp_ns} ns is outside builtin_interfaces/Time') from None
+    # The doubles start 8-aligned, counted from after the encapsulation.
+    return b''.join((header, bytes(-(len(header) - 4) % 8),
+                     _CDR_POSE.pack(T[0, 3], T[1, 3], T[2, 3], *matrix_to_quat_xyzw(T[:3, :3]).tolist()),
+                     covariance))
 
 
 @reads('nav_msgs/msg/Odometry')

@@ -126,3 +126,32 @@ def test_writers_reject_non_rigid_matrices(T, text):
         pose_to_pose_stamped(StampedPose(0, 'world', T))
     with pytest.raises(MessageError, match='covariance needs 6x6'):
         pose_to_pose_with_covariance(StampedPose(0, 'world', np.eye(4), np.eye(3)))
+
+
+@pytest.mark.parametrize('frame_id', ['', 'cam', 'camera_optical_frame', 'abcdefg'])  # every padding of the doubles
+@pytest.mark.parametrize('name', POSES)
+def test_pose_with_covariance_cdr_is_what_a_subscriber_reads(name, frame_id):
+    """The serialized form a tracker publishes, read by rclpy's own deserializer: the same
+    message as the one built field by field (the bytes differ only in padding rclpy leaves unset)."""
+    from geometry_msgs.msg import PoseWithCovarianceStamped
+    from rclpy.serialization import deserialize_message
+
+    from msg_adapters.pose import pose_with_covariance_to_cdr
+    for covariance in (COVARIANCE, None):
+        pose = StampedPose(1_700_000_123_456_789_012, frame_id, POSES[name], covariance)
+        read = pose_with_covariance_to_pose(deserialize_message(pose_with_covariance_to_cdr(pose),
+                                                                PoseWithCovarianceStamped))
+        built = pose_with_covariance_to_pose(pose_to_pose_with_covariance(pose))
+        assert (read.stamp_ns, read.frame_id) == (pose.stamp_ns, frame_id)
+        np.testing.assert_array_equal(read.T, built.T)
+        np.testing.assert_allclose(read.T, POSES[name], atol=1e-12)
+        if covariance is None:
+            assert read.covariance is None
+        else:
+            np.testing.assert_array_equal(read.covariance, covariance)
+    with pytest.raises(MessageError, match='T is not a rigid transform'):
+        pose_with_covariance_to_cdr(StampedPose(0, 'cam', np.diag([2.0, 1.0, 1.0, 1.0])))
+    with pytest.raises(MessageError, match='covariance needs 6x6'):
+        pose_with_covariance_to_cdr(StampedPose(0, 'cam', np.eye(4), np.full((6, 6), np.inf)))
+    with pytest.raises(MessageError, match='outside builtin_interfaces/Time'):
+        pose_with_covariance_to_cdr(StampedPose(2**31 * 10**9, 'cam', np.eye(4)))

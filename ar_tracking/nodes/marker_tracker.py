@@ -28,7 +28,7 @@ from msg_adapters.camera_info import camera_info_to_model
 from msg_adapters.errors import MessageError
 from msg_adapters.image import array_to_image
 from msg_adapters.markers import targets_to_marker_array
-from msg_adapters.pose import StampedPose, pose_to_pose_stamped, pose_to_pose_with_covariance
+from msg_adapters.pose import StampedPose, pose_to_pose_stamped, pose_with_covariance_to_cdr
 from msg_adapters.std import bool_to_msg, float_to_float64
 from msg_adapters.time import header_fields
 
@@ -187,8 +187,8 @@ class MarkerTrackerNode(DiagnosedNode):
             if pub is None:
                 pub = self._pose_pubs[target.name] = self.create_publisher(
                     PoseWithCovarianceStamped, f'markers/{target.name}/pose', 10)
-            pub.publish(pose_to_pose_with_covariance(
-                StampedPose(stamp_ns, frame_id, target.T_camera_target, target.covariance)))
+            pub.publish(pose_with_covariance_to_cdr(StampedPose(stamp_ns, frame_id, target.T_camera_target,
+                                                                target.covariance)))
         # Visualization is built only for a subscriber (as image_transport does): it costs more than the poses.
         # It is the complete set of the frame: configured targets without a pose as searching / lost.
         if self._targets_pub.get_subscription_count() > 0:
