@@ -1,9 +1,10 @@
 """Pose math and covariance against the exact truth of rendered sequences.
 
 The subpix shrink model is fitted and checked on the simulator's frames (``ar_tracking.sim``,
-scenario truth). The covariance test that meets the issue's NEES bound still runs on
+scenario truth). The issue's NEES bound is met on the simulator's frames with edge-refined
+corners and their fitted edge-line model, on a held-out sequence, and on
 ``ar_tracking.markers.synthetic`` frames (a projective warp of the printed marker through
-the CameraModel, corners exact by construction): on the simulator's it does not yet.
+the CameraModel, corners exact by construction) with subpix corners and a measured sigma.
 """
 import numpy as np
 import pytest
@@ -65,9 +66,10 @@ TEST_PATH = '''
       - {t_s: 4, position: [-0.25, -0.2, 0.32], look_at: [0, 0, 0], up: [0, 1, 0]}'''
 
 
-def simulated(path, seed):
+def simulated(path, seed, rate_hz=10):
     """(image, camera, truth T_camera_marker, truth corners) of a 0.15 m marker along a path."""
-    sim = scenario('sim_640x480.yaml', path, 'dictionary: DICT_4X4_50, id: 3, size_m: 0.15', 10, 4, 0.006, seed=seed)
+    sim = scenario('sim_640x480.yaml', path, 'dictionary: DICT_4X4_50, id: 3, size_m: 0.15', rate_hz, 4, 0.006,
+                   seed=seed)
     rng = np.random.default_rng(seed)
     for t_ns in sim.frame_times_ns():
         corners = sim.marker_corners_px(int(t_ns)).get(('m', 3))
@@ -95,10 +97,10 @@ def test_shrink_model_on_simulator_frames():
     poses are at least twice as accurate (0.11 % instead of 0.70 % of the distance, median).
     Printed, not asserted: the covariance consistency on these frames (NEES inside the 95 %
     bounds for 50 % of frames with the model, 80 % with the plain sigma that the uncorrected
-    bias inflates): the simulator's residual corner errors depend on the marker's size in
-    the image (0.37 px at 26 px, 0.08 px at 80 px, again 0.1 px past 120 px), which one sigma
-    cannot describe; the issue's >= 90 % holds on ``ar_tracking.markers.synthetic`` frames
-    (test below), not yet on the simulator's.
+    bias inflates): subpix corners' residual errors depend on the marker's size in the image
+    (0.37 px at 26 px, 0.08 px at 80 px, again 0.1 px past 120 px) with outliers no Gaussian
+    describes; the issue's >= 90 % holds on these frames with edge-refined corners (the
+    edge-line model, test below).
     """
     probe = MarkerTracker(TrackerConfig(dictionary='DICT_4X4_50', default_size_m=0.15))
     detected, truth = [], []
@@ -130,6 +132,53 @@ def test_shrink_model_on_simulator_frames():
           f'residual {fitted.sigma_px:.3f} px; test sequence, median position error and NEES inside '
           f'[{low:.2f}, {high:.2f}]: ' + ', '.join(f'{k} {p:.3f} % / {100 * n:.1f} %' for k, (p, n) in figures.items()))
     assert figures['model'][0] <= 0.5 * figures['plain'][0]
+
+
+def test_edge_corner_model_inside_chi_square_bounds_on_held_out_simulator_frames():
+    """Covariance consistency on the simulator's frames: NEES (6 dof) against the scenario's
+    truth inside the 95 % bounds for >= 90 % of a sequence the model was not fitted on.
+
+    Edge-refined corners, 120 frames per sequence, 0.3-3 m. The corner model (EdgeLineNoise:
+    errors of each edge line, larger where an edge runs along the pixel grid; plus the
+    CornerFloor) is fitted by maximum likelihood on the calibration sequence's detections and
+    truth, then the tracker runs with it on the test sequence (another path, seed and noise
+    draw). Asserted too: the edge fits' own covariance is not consistent there (77 % inside,
+    22 % above: the grid-aligned edges' bias is missing from it). Printed: both figures.
+    """
+    from ar_tracking.markers.pose import fit_corner_noise
+    probe = MarkerTracker(TrackerConfig(dictionary='DICT_4X4_50', default_size_m=0.15, corner_refinement='edges'))
+    image, ideal, poses = [], [], []
+    for _, frame, camera, T, _ in simulated(CALIBRATION_PATH, 1, rate_hz=30):
+        pinhole = probe.pinhole_for(camera)
+        _, found = probe.detect(frame, pinhole)
+        if found:
+            image.append(found[0].corners_px)
+            ideal.append(pinhole.ideal(found[0].corners_px))
+            poses.append(T)
+    points = np.repeat(square_corners(0.15)[None], len(poses), axis=0)
+    lines, floor = fit_corner_noise(np.array(image), np.array(poses), points, pinhole.K, np.array(ideal))
+    model = dict(edge_offset_sigma_px=lines.offset_px, edge_offset_aligned_px=lines.offset_aligned_px,
+                 edge_end_sigma_px=lines.end_px, edge_end_aligned_px=lines.end_aligned_px,
+                 corner_floor_sigma_px=floor.floor_px, corner_scale_sigma_px=floor.scale_px,
+                 corner_scale_inverse_px2=floor.scale_inverse_px2)
+    low, high = chi2.ppf([0.025, 0.975], 6)
+    frames = list(simulated(TEST_PATH, 7, rate_hz=30))
+    inside = {}
+    for name, extra in (('model', model), ('own', {})):
+        tracker = MarkerTracker(TrackerConfig(dictionary='DICT_4X4_50', default_size_m=0.15, corner_refinement='edges',
+                                              **extra))
+        nees = []
+        for t_ns, frame, camera, T, _ in frames:
+            for target in tracker.process(frame, camera, t_ns).targets:
+                e = errors(target.T_camera_target, T)
+                nees.append(e @ np.linalg.solve(target.covariance, e))
+        assert len(nees) >= 0.95 * len(frames)
+        nees = np.array(nees)
+        inside[name] = float(np.mean((nees > low) & (nees < high)))
+    print(f'{len(poses)} calibration detections: {lines}, {floor}; {len(frames)} test frames, NEES inside '
+          f'[{low:.2f}, {high:.2f}]: model {100 * inside["model"]:.1f} %, edge fits\' own {100 * inside["own"]:.1f} %')
+    assert inside['model'] >= 0.9
+    assert inside['own'] < 0.9
 
 
 def test_nees_inside_chi_square_bounds():

@@ -551,3 +551,107 @@ class CornerFloor:
         u = directions.reshape(*directions.shape[:-2], 8)
         scale = (self.scale_px + self.scale_inverse_px2 / np.maximum(side_px, 1.0))[..., None, None]
         return self.floor_px**2 * np.eye(8) + scale**2 * (u[..., :, None] * u[..., None, :])
+
+
+def _edge_lines(ideal: np.ndarray):
+    """For markers' corners (M, 4, 2), edge i running from corner i to i + 1: how the corners
+    move (M, 8, 4) per px of each edge's offset (across it) and per px of its end difference
+    (the line turned about its middle so that its ends move apart by 1 px)."""
+    d = np.roll(ideal, -1, axis=1) - ideal
+    length = np.linalg.norm(d, axis=2)
+    t = d / length[..., None]
+    n = np.stack([t[..., 1], -t[..., 0]], axis=-1)
+    middle = ideal + 0.5 * d
+    # Corner i is on edges i - 1 and i: its motion is A^-1 (motion of each line across itself).
+    A_inv = np.linalg.inv(np.stack([np.roll(n, 1, axis=1), n], axis=2))          # (M, 4, 2, 2)
+    m = len(ideal)
+    offset, end = np.zeros((m, 4, 2, 4)), np.zeros((m, 4, 2, 4))
+    for i in range(4):
+        for row, j in enumerate(((i - 1) % 4, i)):
+            along = np.einsum('mk,mk->m', ideal[:, i] - middle[:, j], t[:, j]) / length[:, j]
+            offset[:, i, :, j] += A_inv[:, i, :, row]
+            end[:, i, :, j] += A_inv[:, i, :, row] * along[:, None]
+    return offset.reshape(m, 8, 4), end.reshape(m, 8, 4)
+
+
+def grid_phase_spans(image_corners: np.ndarray) -> np.ndarray:
+    """(M, 4): how many px of sub-pixel phase each edge runs through where it crosses the pixel
+    grid, its length times the sine of its angle to the nearest image axis (corners in the
+    image as received, where the grid is)."""
+    d = np.roll(image_corners, -1, axis=1) - image_corners
+    return np.minimum(np.abs(d[..., 0]), np.abs(d[..., 1]))
+
+
+@dataclass
+class EdgeLineNoise:
+    """Corner covariance from the errors of a marker's four edge lines, fitted per camera.
+
+    A marker's corners are where its edge lines meet, so their errors are the lines' errors:
+    each line's offset across itself and its end difference (its turn times its length), px,
+    independent between lines; corners sharing a line share its error. On a sampled image an
+    edge's located position is off by an amount that depends on where it crosses the pixel
+    grid (its sub-pixel phase; the simulator's bilinear rendering, a real camera's aliasing).
+    Along an oblique edge the phase runs through many cycles and that averages out, along an
+    edge within a pixel of a grid line it does not: hence the ``*_aligned_px`` parts weighted
+    by 1 / (1 + s^2), s the edge's phase span (``grid_phase_spans``). On the simulator's frames
+    such edges are off by 0.03-0.1 px where oblique ones are off by 0.01 px.
+
+    Where it is set it replaces the edge fits' own covariance (from their residual scatter):
+    the scatter does not see that bias, and a maximum-likelihood fit on the simulator's frames
+    gives the scatter zero weight next to this model. ``fit_corner_noise`` estimates it, with
+    the CornerFloor, from markers seen with known poses.
+    """
+    offset_px: float = 0.0
+    offset_aligned_px: float = 0.0
+    end_px: float = 0.0
+    end_aligned_px: float = 0.0
+
+    @property
+    def active(self) -> bool:
+        return bool(self.offset_px or self.offset_aligned_px or self.end_px or self.end_aligned_px)
+
+    def covariance(self, ideal: np.ndarray, image_corners: np.ndarray) -> np.ndarray:
+        """(M, 8, 8) for markers' ideal corners (M, 4, 2), seen at ``image_corners`` (M, 4, 2)."""
+        return self._covariance(np.array(self.parameters), *_edge_lines(ideal), grid_phase_spans(image_corners))
+
+    @property
+    def parameters(self) -> tuple:
+        return self.offset_px, self.offset_aligned_px, self.end_px, self.end_aligned_px
+
+    @staticmethod
+    def _covariance(parameters: np.ndarray, offset: np.ndarray, end: np.ndarray, spans: np.ndarray) -> np.ndarray:
+        o, o_aligned, e, e_aligned = parameters**2
+        aligned = 1.0 / (1.0 + spans**2)
+        return ((offset * (o + o_aligned * aligned)[:, None, :]) @ offset.mT
+                + (end * (e + e_aligned * aligned)[:, None, :]) @ end.mT)
+
+
+def fit_corner_noise(image_corners: np.ndarray, true_poses: np.ndarray, points: np.ndarray, K: np.ndarray,
+                     ideal: np.ndarray | None = None) -> tuple[EdgeLineNoise, 'CornerFloor']:
+    """The EdgeLineNoise and CornerFloor under which the pose errors of markers seen with known
+    poses (a calibration sequence with truth, views of varied distance and orientation) are
+    most likely. Detected corners (M, 4, 2) in the image, their true poses (M, 4, 4), the
+    markers' corners (M, 4, 3) in their frames, the pinhole K of ``ideal`` (the corners
+    undistorted; default: the image corners, for an undistorted camera).
+
+    Maximum likelihood in the six dimensions of a pose, not the eight of its corners: the two
+    corner combinations no pose change produces (the quad's projective skew) say nothing about
+    the covariance a pose needs, and weighing them pulls the fit off."""
+    from scipy.optimize import minimize
+    image_corners = np.asarray(image_corners, float)
+    ideal = image_corners if ideal is None else np.asarray(ideal, float)
+    true_poses, points = np.asarray(true_poses, float), np.asarray(points, float)
+    truth, J, _ = _project(true_poses[:, :3, :3], true_poses[:, :3, 3], points, K[[0, 1], [0, 1]], K[:2, 2])
+    G = np.linalg.solve(J.mT @ J, J.mT)                      # pose error per corner error, to first order
+    errors = (G @ (ideal - truth).reshape(len(ideal), 8, 1))[..., 0]
+    lines = (*_edge_lines(ideal), grid_phase_spans(image_corners))
+
+    def negative_log_likelihood(parameters):
+        parameters = np.abs(parameters)
+        S = G @ (EdgeLineNoise._covariance(parameters[:4], *lines)
+                 + CornerFloor(*parameters[4:]).covariance(ideal)) @ G.mT
+        return 0.5 * float(np.sum(np.linalg.slogdet(S)[1])
+                           + np.einsum('mi,mi->', errors, np.linalg.solve(S, errors[..., None])[..., 0]))
+    best = np.abs(minimize(negative_log_likelihood, [0.01, 0.03, 0.03, 0.07, 0.01, 0.01, 0.5], method='Nelder-Mead',
+                           options={'maxiter': 20000, 'xatol': 1e-7, 'fatol': 1e-7}).x)
+    return EdgeLineNoise(*best[:4].tolist()), CornerFloor(*best[4:].tolist())

@@ -16,8 +16,8 @@ from ar_tracking.markers.detect import Detection, as_gray, make_backend
 from ar_tracking.markers.dictionaries import resolve_dictionary
 from ar_tracking.markers.flow import CornerCarrier
 from ar_tracking.markers.maps import MarkerMap, TargetsConfig, load_targets_yaml, locate_map, single_marker
-from ar_tracking.markers.pose import (CornerFloor, CornerNoise, CornerShrink, IdealPinhole, IppeBranches,
-                                     lone_marker_poses, pose_covariances, refine_poses)
+from ar_tracking.markers.pose import (CornerFloor, CornerNoise, CornerShrink, EdgeLineNoise, IdealPinhole,
+                                     IppeBranches, lone_marker_poses, pose_covariances, refine_poses)
 from ar_tracking.markers.tools import ToolTracker
 from ar_tracking.targets import TrackedTarget
 
@@ -72,6 +72,14 @@ class TrackerConfig:
     corner_floor_sigma_px: float = 0.0
     corner_scale_sigma_px: float = 0.0
     corner_scale_inverse_px2: float = 0.0
+    # The corner covariance from errors of each marker's edge lines, in place of the edge fits'
+    # own covariance, see pose.EdgeLineNoise: fitted per camera with the CornerFloor
+    # (pose.fit_corner_noise on frames with truth; test_markers_pose.py fits it for the
+    # simulator's 640x480 camera, 'edges'). Off here.
+    edge_offset_sigma_px: float = 0.0
+    edge_offset_aligned_px: float = 0.0
+    edge_end_sigma_px: float = 0.0
+    edge_end_aligned_px: float = 0.0
     flow_max_frames: int = 3
 
     def validate(self) -> 'TrackerConfig':
@@ -128,6 +136,8 @@ class MarkerTracker:
                                    config.corner_shrink_sigma_px) if subpix else CornerShrink()
         self.floor = CornerFloor(config.corner_floor_sigma_px, config.corner_scale_sigma_px,
                                  config.corner_scale_inverse_px2)
+        self.edge_noise = EdgeLineNoise(config.edge_offset_sigma_px, config.edge_offset_aligned_px,
+                                        config.edge_end_sigma_px, config.edge_end_aligned_px)
         # Corner noise depends on the marker's scale in the image: pooled per target.
         self._noise: dict[str, CornerNoise] = {}
         self._branches: dict[str, IppeBranches] = {}
@@ -223,19 +233,24 @@ class MarkerTracker:
         self._last_seen_ns[name] = stamp_ns
         return branches
 
-    def _corner_covariances(self, batch: list, detections: list, added) -> np.ndarray:
-        """(B, 2N, 2N) covariance of each target's inlier corners, block-diagonal by marker: what the
-        edge fits measured (corner_refinement 'edges'), else independent noise sigma^2 I; plus
-        ``added`` (P, 8, 8) per marker of the frame, what is left of the subpix shrink after its
-        correction and the CornerFloor."""
+    def _corner_covariances(self, batch: list, detections: list, lines, added) -> np.ndarray:
+        """(B, 2N, 2N) covariance of each target's inlier corners, block-diagonal by marker: the
+        EdgeLineNoise model ``lines`` (P, 8, 8) per marker of the frame where it is set, else what
+        the edge fits measured (corner_refinement 'edges'), else independent noise sigma^2 I; plus
+        ``added`` (P, 8, 8), what is left of the subpix shrink after its correction and the
+        CornerFloor."""
         rows = [row for entry in batch for row in entry.rows]
-        sigma = np.array([entry.noise.sigma_px for entry in batch for _ in entry.rows])
-        if added is None and len(rows) == len(batch) and all(detections[r].corner_covariance is None for r in rows):
-            return sigma**2  # independent noise: pose_covariances takes the variances
-        blocks = sigma[:, None, None] ** 2 * _EYE8
-        for k, row in enumerate(rows):
-            if detections[row].corner_covariance is not None:
-                blocks[k] = detections[row].corner_covariance
+        if lines is not None:
+            blocks = lines[rows]
+        else:
+            sigma = np.array([entry.noise.sigma_px for entry in batch for _ in entry.rows])
+            if added is None and len(rows) == len(batch) and all(detections[r].corner_covariance is None
+                                                                 for r in rows):
+                return sigma**2  # independent noise: pose_covariances takes the variances
+            blocks = sigma[:, None, None] ** 2 * _EYE8
+            for k, row in enumerate(rows):
+                if detections[row].corner_covariance is not None:
+                    blocks[k] = detections[row].corner_covariance
         if added is not None:
             blocks = blocks + added[rows]
         if len(rows) == len(batch):
@@ -259,6 +274,8 @@ class MarkerTracker:
         if self.floor.active:
             floor = self.floor.covariance(ideal)
             added = floor if added is None else added + floor
+        lines = (self.edge_noise.covariance(ideal, np.array([d.corners_px for d in detections]))
+                 if self.edge_noise.active else None)
         lone, maps, row = [], {}, 0
         for target, found in grouped:
             noise = self._noise.get(target.name)
@@ -305,7 +322,7 @@ class MarkerTracker:
             values = residuals[0].size
             for entry, ss in zip(batch, sum_sq.tolist()):
                 entry.noise.update(ss, values)
-            covariances = pose_covariances(J, self._corner_covariances(batch, detections, added))
+            covariances = pose_covariances(J, self._corner_covariances(batch, detections, lines, added))
             for e, T_k, cov, rms in zip(batch, T, covariances, np.sqrt(sum_sq / values).tolist()):
                 inliers = e.inlier_ids
                 tracked.append(TrackedTarget(
