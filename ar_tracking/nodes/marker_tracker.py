@@ -33,6 +33,14 @@ from msg_adapters.std import bool_to_msg, float_to_float64
 from msg_adapters.time import header_fields
 
 RATE_WINDOW = 30
+# The edge-line corner model (pose.EdgeLineNoise, fitted per camera with pose.fit_corner_noise):
+# where set, it replaces the edge fits' own covariance; all four 0: off.
+EDGE_LINE_PARAMETERS = (
+    ('edge_offset_sigma_px', 'Edge-line corner model: error of each edge line across itself (px)'),
+    ('edge_offset_aligned_px', 'Edge-line corner model: the part of that error for an edge along the pixel grid (px)'),
+    ('edge_end_sigma_px', 'Edge-line corner model: error of the difference of each edge\'s two ends (px)'),
+    ('edge_end_aligned_px', 'Edge-line corner model: the part of that error for an edge along the pixel grid (px)'),
+)
 
 
 def parse_ids(text: str) -> tuple:
@@ -112,22 +120,11 @@ class MarkerTrackerNode(DiagnosedNode):
             corner_scale_inverse_px2=declare(self, 'corner_scale_inverse_px2', d.corner_scale_inverse_px2,
                                              'Radial corner error common to a marker, part over the marker side '
                                              '(px^2), 0: off', low=0.0, high=500.0, read_only=True),
-            edge_offset_sigma_px=declare(self, 'edge_offset_sigma_px', d.edge_offset_sigma_px,
-                                         'Edge-line corner model (replaces the edge fits\' own covariance; fitted per '
-                                         'camera with pose.fit_corner_noise): error of each edge line across itself '
-                                         '(px), 0 with the three below: off', low=0.0, high=5.0, read_only=True),
-            edge_offset_aligned_px=declare(self, 'edge_offset_aligned_px', d.edge_offset_aligned_px,
-                                           'Edge-line model: the part of the offset error of an edge aligned with '
-                                           'the pixel grid (px)', low=0.0, high=5.0, read_only=True),
-            edge_end_sigma_px=declare(self, 'edge_end_sigma_px', d.edge_end_sigma_px,
-                                      'Edge-line model: error of the difference of each edge\'s two ends (px)',
-                                      low=0.0, high=5.0, read_only=True),
-            edge_end_aligned_px=declare(self, 'edge_end_aligned_px', d.edge_end_aligned_px,
-                                        'Edge-line model: the part of the end difference error of an edge aligned '
-                                        'with the pixel grid (px)', low=0.0, high=5.0, read_only=True),
             flow_max_frames=declare(self, 'flow_max_frames', d.flow_max_frames,
                                     'Frames a lost marker is carried by optical flow (0: off)', low=0, high=30,
                                     read_only=True),
+            **{name: declare(self, name, getattr(d, name), text, low=0.0, high=5.0, read_only=True)
+               for name, text in EDGE_LINE_PARAMETERS},
         )
         slop_ms = declare(self, 'sync_slop_ms', 0.0, 'Max stamp difference image-camera_info (0: identical)',
                           low=0.0, high=1000.0, read_only=True)
