@@ -182,9 +182,10 @@ def refine_poses(rvecs: np.ndarray, tvecs: np.ndarray, points: np.ndarray, pixel
                                                  np.asarray(points, float), np.asarray(pixels, float), K,
                                                  iterations, tolerance_px)
     else:
-        R, t, residuals, J, cost = (np.array(part) for part in zip(*(
-            _gauss_newton_one(r, t_k, P, X, K, iterations, tolerance_px)
-            for r, t_k, P, X in zip(rvecs, tvecs, points, pixels))))
+        parts = zip(*(_gauss_newton_one(r, t_k, P, X, K, iterations, tolerance_px)
+                      for r, t_k, P, X in zip(rvecs, tvecs, points, pixels)))
+        # One pose's arrays as a batch of one by a view: np.array's copy costs more than the view.
+        R, t, residuals, J, cost = ((part[0][None] if m == 1 else np.array(part)) for part in parts)
     T = np.zeros((m, 4, 4))
     T[:, :3, :3], T[:, :3, 3], T[:, 3, 3] = R, t, 1.0
     return T, residuals, J, cost
@@ -280,27 +281,27 @@ def pose_covariances(J: np.ndarray, corner_covariance: np.ndarray) -> np.ndarray
     which is sigma^2 H^-1 for independent corner noise C = sigma^2 I. A pseudo-inverse keeps
     a degenerate view finite.
     """
-    Jt = J.mT
-    H = Jt @ J
-    if len(H) < VECTORISED_FROM_POSES:
-        # OpenCV, pose by pose: np.linalg's cost per call is most of the time for a few poses.
-        H_inv = np.array([_invert_6x6(h) for h in H])
+    if len(J) < VECTORISED_FROM_POSES:
+        # OpenCV, pose by pose: numpy's cost per call is most of the time for a few poses.
+        H_inv = [_invert_6x6(cv2.mulTransposed(j, True)) for j in J]
+        if corner_covariance.ndim == 1:
+            return np.array([h * v for h, v in zip(H_inv, corner_covariance.tolist())])
+        H_inv = np.array(H_inv)
     else:
         try:
-            H_inv = np.linalg.inv(H)
+            H_inv = np.linalg.inv(J.mT @ J)
         except np.linalg.LinAlgError:
-            H_inv = np.linalg.pinv(H)
-    if corner_covariance.ndim == 1:
-        cov = corner_covariance[:, None, None] * H_inv
-    else:
-        cov = H_inv @ (Jt @ corner_covariance @ J) @ H_inv
+            H_inv = np.linalg.pinv(J.mT @ J)
+        if corner_covariance.ndim == 1:
+            return (0.5 * corner_covariance)[:, None, None] * (H_inv + H_inv.mT)
+    cov = H_inv @ (J.mT @ corner_covariance @ J) @ H_inv
     return 0.5 * (cov + cov.mT)
 
 
 def _invert_6x6(H: np.ndarray) -> np.ndarray:
-    """Inverse of a positive definite H, pseudo-inverse of a degenerate one."""
+    """Symmetric inverse of a positive definite H, pseudo-inverse of a degenerate one."""
     ok, H_inv = cv2.invert(H, flags=cv2.DECOMP_CHOLESKY)
-    return H_inv if ok else cv2.invert(H, flags=cv2.DECOMP_SVD)[1]
+    return cv2.completeSymm(H_inv) if ok else cv2.invert(H, flags=cv2.DECOMP_SVD)[1]
 
 
 def _ippe(points: np.ndarray, pixels: np.ndarray, K: np.ndarray, flags: int) -> list[PoseSolution]:
