@@ -56,6 +56,29 @@ def camera_info_to_model(msg) -> CameraModel:
                        binning_x=int(msg.binning_x), binning_y=int(msg.binning_y), roi=roi_tuple)
 
 
+class CameraInfoReader:
+    """``camera_info_to_model`` for a stream of CameraInfo messages: the same CameraModel object
+    again while the calibration does not change. Drivers repeat their CameraInfo with every
+    frame, and comparing its fields costs a fraction of converting and validating them."""
+
+    def __init__(self):
+        self._key = None
+        self._model = None
+
+    def __call__(self, msg) -> CameraModel:
+        try:
+            roi = msg.roi
+            key = (str(msg.header.frame_id), int(msg.width), int(msg.height), str(msg.distortion_model),
+                   bytes(msg.d), bytes(msg.k), bytes(msg.r), bytes(msg.p), int(msg.binning_x), int(msg.binning_y),
+                   int(roi.x_offset), int(roi.y_offset), int(roi.height), int(roi.width), bool(roi.do_rectify))
+        except (AttributeError, TypeError, ValueError):
+            return camera_info_to_model(msg)  # not comparable as bytes: convert (and report) it as it is
+        if key != self._key:
+            self._model = camera_info_to_model(msg)
+            self._key = key
+        return self._model
+
+
 def model_to_camera_info(model: CameraModel, stamp_ns: int = 0, frame_id: str = '', factory=RCLPY):
     what = f'cannot write CameraInfo for camera {model.camera_name!r}'
     if model.distortion_model not in DISTORTION_MODELS:

@@ -120,3 +120,20 @@ def test_opencv_published_calibration_survives_cdr_bit_for_bit(shared_data):
     assert found and gray.shape == (height, width)
     expected = cv2.undistortPoints(corners, K, D, P=K).reshape(-1, 2)
     np.testing.assert_allclose(model.undistort_pixels(corners.reshape(-1, 2)), expected, atol=1e-9)
+
+
+def test_camera_info_reader_hands_the_same_model_while_the_calibration_is_unchanged():
+    from msg_adapters.camera_info import CameraInfoReader
+    model = CameraModel.from_intrinsics(640, 480, 600.0, 601.0, 319.5, 239.5, D=(-0.1, 0.02, 0.0, 0.0, 0.0))
+    read = CameraInfoReader()
+    first = read(model_to_camera_info(model, 1, 'cam'))
+    assert read(model_to_camera_info(model, 2, 'cam')) is first  # only the stamp differs
+    changed = read(model_to_camera_info(CameraModel.from_intrinsics(640, 480, 600.0, 601.0, 320.5, 239.5), 3, 'cam'))
+    assert changed is not first and changed.K[0, 2] == 320.5
+    assert read(model_to_camera_info(model, 4, 'other')).camera_name == 'other'
+    broken = model_to_camera_info(model, 5, 'cam')
+    broken.k = np.zeros(9)
+    broken.width = 0
+    for _ in range(2):  # refused every time, not remembered
+        with pytest.raises(MessageError, match='width and height must be positive'):
+            read(broken)

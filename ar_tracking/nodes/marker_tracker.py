@@ -24,7 +24,7 @@ from ar_tracking.markers.tracker import MarkerInputError, MarkerTracker, Tracker
 from ar_tracking.nodes.common import DiagnosedNode, declare, run_node
 from ar_tracking.nodes.image_input import ImageInput
 from ar_tracking.sync.stamp_sync import StampSynchronizer
-from msg_adapters.camera_info import camera_info_to_model
+from msg_adapters.camera_info import CameraInfoReader
 from msg_adapters.errors import MessageError
 from msg_adapters.image import array_to_image
 from msg_adapters.markers import targets_to_marker_array
@@ -140,6 +140,7 @@ class MarkerTrackerNode(DiagnosedNode):
                 self.reject('targets_file', exc)
         self.tracker = MarkerTracker(config, targets)
         self.sync = StampSynchronizer(('image', 'info'), slop_ns=int(slop_ms * 1e6), max_wait_ns=int(wait_ms * 1e6))
+        self._read_camera_info = CameraInfoReader()
         self._sync_dropped = 0
         self._pose_pubs = {}
         self._tool_pubs = {}
@@ -153,7 +154,7 @@ class MarkerTrackerNode(DiagnosedNode):
     def _on_camera_info(self, msg) -> None:
         stamp_ns, _ = header_fields(msg)
         try:
-            model = camera_info_to_model(msg)
+            model = self._read_camera_info(msg)
         except MessageError as exc:
             self.reject('camera_info', exc)
             return
