@@ -3,6 +3,7 @@
 The node and the CLI both drive this class; it holds the per-target history used for
 disambiguation (``IppeBranches``) and the corner noise used for the covariance.
 """
+import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -320,10 +321,11 @@ class MarkerTracker:
         for batch, rvecs, tvecs, points, pixels in batches:
             T, residuals, J, sum_sq = refine_poses(rvecs, tvecs, points, pixels, pinhole.K)
             values = residuals[0].size
-            for entry, ss in zip(batch, sum_sq.tolist()):
+            sum_sq = sum_sq.tolist()
+            for entry, ss in zip(batch, sum_sq):
                 entry.noise.update(ss, values)
             covariances = pose_covariances(J, self._corner_covariances(batch, detections, lines, added))
-            for e, T_k, cov, rms in zip(batch, T, covariances, np.sqrt(sum_sq / values).tolist()):
+            for e, T_k, cov, ss in zip(batch, T, covariances, sum_sq):
                 inliers = e.inlier_ids
                 tracked.append(TrackedTarget(
                     name=e.target.name, stamp_ns=stamp_ns, T_camera_target=T_k, covariance=cov,
@@ -333,7 +335,7 @@ class MarkerTracker:
                                 else np.concatenate([e.found[i].corners_px for i in inliers])),
                     extra={'marker_ids': inliers, 'outlier_ids': e.outlier_ids, 'ambiguous': e.ambiguous,
                            'carried_ids': [i for i in inliers if e.found[i].source == 'flow'],
-                           'rms_px': rms, 'corner_sigma_px': e.noise.sigma_px}))
+                           'rms_px': math.sqrt(ss / values), 'corner_sigma_px': e.noise.sigma_px}))
         return tracked
 
 
