@@ -11,7 +11,8 @@ Covariance: the pose is perturbed as R' = exp([dtheta]x) R, t' = t + dt, with dt
 about the camera axes, the ROS order (x, y, z, rot_x, rot_y, rot_z); with independent
 corner noise sigma (px) per coordinate the covariance is sigma^2 (J^T J)^-1, J the
 reprojection Jacobian at the refined pose (``pose_covariances`` also takes correlated corner
-noise, as edge-fitted corners have).
+noise, as edge-fitted corners have: ``EdgeLineNoise``, fitted per camera with the
+``CornerFloor`` by ``fit_corner_noise``).
 """
 import math
 from dataclasses import dataclass
