@@ -317,7 +317,14 @@ def test_ippe_branches_follow_the_evidence_not_the_frame():
     """Two solutions 20 deg apart whose order by reprojection is a coin toss frame by frame, the
     true one reprojecting better on average (the wrong one is better in 30 % of frames): the
     branch tracker settles on the true one."""
-    from ar_tracking.markers.pose import IppeBranches, PoseSolution
+    from ar_tracking.geometry.transforms import matrix_to_quat_xyzw
+    from ar_tracking.markers.pose import IppeBranches
+
+    def solutions(rotations, rms, sigma_px=0.1):
+        """(quaternions, costs) of IPPE-like solutions, best reprojection first."""
+        order = np.argsort(rms)
+        return ([tuple(matrix_to_quat_xyzw(rotations[k]).tolist()) for k in order],
+                [4 * rms[k] ** 2 / (2 * sigma_px**2) for k in order]), order
     rng = np.random.default_rng(2)
     R_true = matrix_from_rpy(np.pi + 0.1, 0.05, 0.3)
     R_wrong = matrix_from_rpy(np.pi - 0.25, -0.1, 0.3)
@@ -325,19 +332,17 @@ def test_ippe_branches_follow_the_evidence_not_the_frame():
     chosen_true = plain_true = 0
     for k in range(60):
         wobble = rotvec_to_matrix(rng.normal(0, 0.01, 3))
-        rms_true, rms_wrong = abs(rng.normal(0, 0.10)), abs(rng.normal(0, 0.20))
-        pair = sorted([PoseSolution(make_transform(wobble @ R_true, [0, 0, 1]), rms_true),
-                       PoseSolution(make_transform(wobble @ R_wrong, [0, 0, 1]), rms_wrong)], key=lambda s: s.rms_px)
-        chosen, _ = branches.choose(pair, sigma_px=0.1)
+        (quats, costs), order = solutions([wobble @ R_true, wobble @ R_wrong],
+                                          [abs(rng.normal(0, 0.10)), abs(rng.normal(0, 0.20))])
+        chosen, _ = branches.choose(quats, costs)
         if k >= 10:
-            chosen_true += chosen.rms_px == rms_true
-            plain_true += pair[0].rms_px == rms_true
+            chosen_true += order[chosen] == 0
+            plain_true += order[0] == 0
     print(f"true branch kept in {chosen_true}/50 frames, plain IPPE {plain_true}/50")
     assert chosen_true >= 48 and plain_true <= 42  # 49-50 and 27-41 over seeds 0-11
     # A turn no frame-to-frame motion explains starts afresh: the better reprojection wins.
-    far = [PoseSolution(make_transform(matrix_from_rpy(0.5, 1.0, 2.0), [0, 0, 1]), 0.01),
-           PoseSolution(make_transform(matrix_from_rpy(0.9, 1.3, 2.0), [0, 0, 1]), 0.5)]
-    assert branches.choose(far, sigma_px=0.1)[0] is far[0]
+    (quats, costs), order = solutions([matrix_from_rpy(0.5, 1.0, 2.0), matrix_from_rpy(0.9, 1.3, 2.0)], [0.01, 0.5])
+    assert order[branches.choose(quats, costs)[0]] == 0
 
 
 def test_corner_shrink_fit_recovers_a_known_pull():

@@ -21,7 +21,7 @@ import cv2
 import numpy as np
 
 from ar_tracking.camera.model import CameraModel
-from ar_tracking.geometry.transforms import make_transform, matrix_to_quat_xyzw
+from ar_tracking.geometry.transforms import make_transform
 
 
 def square_corners(size_m: float) -> np.ndarray:
@@ -63,13 +63,6 @@ class IdealPinhole:
 class PoseSolution:
     T_camera_target: np.ndarray
     rms_px: float
-    # The rotation as a unit quaternion (x, y, z, w) of Python floats, where the solver gave it.
-    quat: tuple | None = None
-
-    def quaternion(self) -> tuple:
-        if self.quat is None:
-            self.quat = tuple(matrix_to_quat_xyzw(self.T_camera_target[:3, :3]).tolist())
-        return self.quat
 
 
 def project_camera_points(points_camera: np.ndarray, K: np.ndarray) -> np.ndarray:
@@ -94,9 +87,7 @@ VECTORISED_FROM_POSES = 5
 
 def exp_so3(rotvecs: np.ndarray) -> np.ndarray:
     """(M, 3) rotation vectors -> (M, 3, 3) rotation matrices, through unit quaternions
-    (half-angle terms: exact down to a zero rotation); few, through cv2.Rodrigues."""
-    if len(rotvecs) < VECTORISED_FROM_POSES:
-        return np.array([cv2.Rodrigues(w)[0] for w in rotvecs])
+    (half-angle terms: exact down to a zero rotation)."""
     theta = np.sqrt(np.einsum('mi,mi->m', rotvecs, rotvecs))
     half = 0.5 * theta
     V = (((np.sin(half) / np.maximum(theta, _TINY))[:, None] * rotvecs) @ _SKEW).reshape(-1, 3, 3)
@@ -312,7 +303,7 @@ def _ippe(points: np.ndarray, pixels: np.ndarray, K: np.ndarray, flags: int) -> 
     for rvec, tvec, error in zip(rvecs, tvecs, errors.ravel().tolist()):
         T = np.eye(4)
         T[:3, :3], T[:3, 3] = cv2.Rodrigues(rvec)[0], tvec.ravel()
-        out.append(PoseSolution(T, error, rotvec_to_quat(rvec.ravel().tolist())))
+        out.append(PoseSolution(T, error))
     return sorted(out, key=lambda s: s.rms_px)
 
 
@@ -341,7 +332,7 @@ def lone_marker_poses(points, pixels, K: np.ndarray, branches: list, sigma_px: l
     for k, (b, sigma, P) in enumerate(zip(branches, sigma_px, points)):
         v = values[14 * k:14 * k + 14]
         scale = len(P) / (2.0 * sigma**2)
-        chosen, a = b.choose_quats([rotvec_to_quat(v[0:3]), rotvec_to_quat(v[3:6])],
+        chosen, a = b.choose([rotvec_to_quat(v[0:3]), rotvec_to_quat(v[3:6])],
                                    [scale * v[12] ** 2, scale * v[13] ** 2])
         poses.append(v[3 * chosen:3 * chosen + 3] + v[6 + 3 * chosen:9 + 3 * chosen])
         ambiguous.append(a)
@@ -399,18 +390,10 @@ class IppeBranches:
         self._tracks = None
         self._scores = (0.0, 0.0)
 
-    def choose(self, solutions: list[PoseSolution], sigma_px: float, points: int = 4):
-        """The solution to keep, and whether the evidence so far leaves it ambiguous."""
-        if len(solutions) < 2:
-            self.reset()
-            return solutions[0], False
-        k, ambiguous = self.choose_quats([s.quaternion() for s in solutions[:2]],
-                                         [points * s.rms_px**2 / (2.0 * sigma_px**2) for s in solutions[:2]])
-        return solutions[k], ambiguous
-
-    def choose_quats(self, pair: list, costs: list) -> tuple[int, bool]:
-        """``choose`` on the two solutions' unit quaternions and their costs
-        (points * rms^2 / (2 sigma^2)): which one to keep (0 or 1), and whether it is ambiguous."""
+    def choose(self, pair: list, costs: list) -> tuple[int, bool]:
+        """Which of the two solutions to keep (0 or 1), from their rotations as unit quaternions
+        (x, y, z, w) and their costs (points * rms^2 / (2 sigma^2)), and whether the evidence
+        so far leaves it ambiguous."""
         order = (0, 1)
         reset = self._tracks is None or _quat_angle(*pair) < self.merge
         if not reset:
