@@ -7,6 +7,7 @@ covariance in a message means "unknown" and reads as None (None writes as zeros)
 import math
 import struct
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -72,16 +73,16 @@ def _read_covariance(values, what: str, field: str) -> np.ndarray | None:
 
 
 def _checked_covariance(cov, what: str) -> np.ndarray:
-    """36 finite values, or MessageError; the caller's array itself where it is one."""
+    """36 finite values (in any shape), or MessageError; the caller's array itself where it is one."""
     cov = np.asarray(cov, dtype=float)
     if cov.size != 36 or not np.isfinite(cov).all():
         raise MessageError(f'{what}: covariance needs 6x6 finite values, got shape {cov.shape}')
-    return cov.reshape(-1)
+    return cov
 
 
 def _write_covariance(cov, what: str) -> np.ndarray:
     # A copy: the message must not share the caller's array.
-    return np.zeros(36) if cov is None else _checked_covariance(cov, what).copy()
+    return np.zeros(36) if cov is None else _checked_covariance(cov, what).reshape(-1).copy()
 
 
 def _check_transform(T, what: str) -> np.ndarray:
@@ -165,11 +166,19 @@ def pose_to_pose_with_covariance(pose: StampedPose, factory=RCLPY):
     return msg
 
 
-# Encapsulation (CDR, little endian), stamp sec and nanosec, frame_id length with its NUL.
-_CDR_HEADER = struct.Struct('<4siII')
+# Encapsulation (CDR, little endian), then the stamp's sec and nanosec.
+_CDR_STAMP = struct.Struct('<4siI')
 _CDR_LITTLE_ENDIAN = b'\x00\x01\x00\x00'
 _CDR_POSE = struct.Struct('<7d')
 _ZERO_COVARIANCE_CDR = bytes(36 * 8)
+
+
+@lru_cache(maxsize=64)
+def _cdr_frame_id(frame_id: str) -> bytes:
+    """frame_id as CDR writes it after the stamp: length with its NUL, the bytes, the NUL, and
+    the padding that starts the doubles 8-aligned (counted from after the encapsulation)."""
+    text = frame_id.encode() + b'\x00'
+    return struct.pack('<I', len(text)) + text + bytes(-(12 + len(text)) % 8)
 
 
 def pose_with_covariance_to_cdr(pose: StampedPose) -> bytes:
@@ -180,14 +189,12 @@ def pose_with_covariance_to_cdr(pose: StampedPose) -> bytes:
     T = _check_transform(pose.T, what)
     covariance = _ZERO_COVARIANCE_CDR if pose.covariance is None else _checked_covariance(pose.covariance,
                                                                                            what).tobytes()
-    frame = pose.frame_id.encode() + b'\x00'
     sec, nanosec = divmod(int(pose.stamp_ns), 1_000_000_000)
     try:
-        header = _CDR_HEADER.pack(_CDR_LITTLE_ENDIAN, sec, nanosec, len(frame)) + frame
+        stamp = _CDR_STAMP.pack(_CDR_LITTLE_ENDIAN, sec, nanosec)
     except struct.error:
         raise MessageError(f'{what}: stamp {pose.stamp_ns} ns is outside builtin_interfaces/Time') from None
-    # The doubles start 8-aligned, counted from after the encapsulation.
-    return b''.join((header, bytes(-(len(header) - 4) % 8),
+    return b''.join((stamp, _cdr_frame_id(pose.frame_id),
                      _CDR_POSE.pack(T[0, 3], T[1, 3], T[2, 3], *matrix_to_quat_xyzw(T[:3, :3]).tolist()),
                      covariance))
 
