@@ -284,6 +284,29 @@ def test_refinement_recovers_the_pose_from_a_perturbed_start():
     np.testing.assert_allclose(refined, T, atol=1e-8)
 
 
+def test_damped_steps_recover_a_start_where_gauss_newton_overshoots(monkeypatch):
+    """From a start 25 deg off, the undamped step raises the cost (Gauss-Newton stops there,
+    one pose or a batch); Levenberg-Marquardt's damped retries reach the true pose."""
+    import cv2
+
+    import ar_tracking.markers.pose as pose
+    T = make_transform(matrix_from_rpy(2.9, 0.3, 0.1), [0.0, 0.02, 0.5])
+    points = square_corners(0.1)
+    pixels = project(T, points, PINHOLE.K)
+    start = apply_increment(T, np.array([-0.02, 0.01, 0.03, 0.23, -0.37, 0.2]))
+    rvec = cv2.Rodrigues(start[:3, :3])[0].reshape(1, 3)
+
+    def recovered(count):
+        refined, *_ = pose.refine_poses(np.repeat(rvec, count, axis=0), np.repeat(start[None, :3, 3], count, axis=0),
+                                        np.repeat(points[None], count, axis=0), np.repeat(pixels[None], count, axis=0),
+                                        PINHOLE.K, iterations=50, tolerance_px=1e-9)
+        return bool(np.abs(refined[0] - T).max() < 1e-8)
+    counts = (1, pose.VECTORISED_FROM_POSES)
+    assert all(recovered(count) for count in counts)
+    monkeypatch.setattr(pose, 'LAST_DAMPING', 0.0)  # no damped retry: the first refusal stops
+    assert not any(recovered(count) for count in counts)
+
+
 def test_refinement_one_by_one_and_all_at_once_agree():
     """Few poses are refined one by one in OpenCV's (rvec, tvec), many at once in arrays: the same
     optimum (to the stopping tolerance), and each Jacobian the one by (dt, dtheta) at its result."""

@@ -160,13 +160,14 @@ def refine_poses(rvecs: np.ndarray, tvecs: np.ndarray, points: np.ndarray, pixel
 
     Poses as OpenCV's rotation vectors and translations (M, 3), points (M, N, 3), pixels
     (M, N, 2). Returns (T (M, 4, 4), residuals (M, N, 2), J (M, 2N, 6), their sums of
-    squares (M,)) at the result, J by (dt, dtheta) as the covariance needs it. Gauss-Newton:
-    a step is kept only where it lowers the cost; a pose whose step is refused, or whose step
-    would move its corners by less than ``tolerance_px`` rms (1e-3 px is under 1 % of their
-    standard deviation at 0.2 px corner noise), stops there. From IPPE's start that is one to
-    four steps. Few poses go one by one (``_gauss_newton_one``: OpenCV's projectPoints gives
-    residuals and Jacobian in one call, where solvePnPRefineLM spends ~30 us per iteration),
-    many all at once (``_gauss_newton``).
+    squares (M,)) at the result, J by (dt, dtheta) as the covariance needs it.
+    Levenberg-Marquardt: a step is kept only where it lowers the cost, else it is retried
+    damped (``FIRST_DAMPING``); a pose stops where its step would move its corners by less than
+    ``tolerance_px`` rms (1e-3 px is under 1 % of their standard deviation at 0.2 px corner
+    noise). From IPPE's start that is one to four undamped (Gauss-Newton) steps. Few poses go
+    one by one (``_gauss_newton_one``: OpenCV's projectPoints gives residuals and Jacobian in
+    one call, where solvePnPRefineLM spends ~30 us per iteration), many all at once
+    (``_gauss_newton``).
     """
     m = len(points)
     if m >= VECTORISED_FROM_POSES:
@@ -183,6 +184,12 @@ def refine_poses(rvecs: np.ndarray, tvecs: np.ndarray, points: np.ndarray, pixel
     return T, residuals, J, cost
 
 
+# Levenberg-Marquardt damping: where a step would raise the cost it is retried with
+# H + damping diag(H), the damping from FIRST_DAMPING up tenfold a refusal, down tenfold a kept
+# step; past LAST_DAMPING the pose stops. From IPPE's start no step is refused: Gauss-Newton.
+FIRST_DAMPING, LAST_DAMPING = 1e-3, 1e3
+
+
 def _gauss_newton_one(rvec: np.ndarray, tvec: np.ndarray, points: np.ndarray, pixels: np.ndarray, K: np.ndarray,
                       iterations: int, tolerance_px: float):
     """One pose in OpenCV's (rvec, tvec) with QR steps: (R, t, residuals, J by (dt, dtheta),
@@ -193,11 +200,17 @@ def _gauss_newton_one(rvec: np.ndarray, tvec: np.ndarray, points: np.ndarray, pi
     cost = np.vdot(residuals, residuals)
     start_fit = jacobian, residuals, cost
     limit = tolerance_px**2 * len(points)
+    damping = 0.0
     for k in range(iterations):
         J = jacobian[:, :6]  # by (rvec, tvec)
         # The least-squares step of the linearised residuals; J delta is how the corners would
-        # move (the first step, from a closed-form start, is always tried).
-        solved, delta = cv2.solve(J, residuals.reshape(-1, 1), flags=cv2.DECOMP_QR)
+        # move (the first step, from a closed-form start, is always tried). Damped: the least
+        # squares of [J; sqrt(damping) diag(|J columns|)] delta = [r; 0].
+        if damping:
+            solved, delta = cv2.solve(np.vstack([J, np.diag(np.sqrt(damping) * np.linalg.norm(J, axis=0))]),
+                                      np.vstack([residuals.reshape(-1, 1), np.zeros((6, 1))]), flags=cv2.DECOMP_QR)
+        else:
+            solved, delta = cv2.solve(J, residuals.reshape(-1, 1), flags=cv2.DECOMP_QR)
         if not solved:
             break
         if k:
@@ -209,7 +222,11 @@ def _gauss_newton_one(rvec: np.ndarray, tvec: np.ndarray, points: np.ndarray, pi
         c_residuals = c_projected.reshape(-1, 2) - pixels
         c_cost = np.vdot(c_residuals, c_residuals)
         if c_cost > cost:
-            break
+            damping = damping * 10.0 if damping else FIRST_DAMPING
+            if damping > LAST_DAMPING:
+                break
+            continue
+        damping = damping / 10.0 if damping > FIRST_DAMPING else 0.0
         rvec, tvec, jacobian, residuals, cost = c_rvec, c_tvec, c_jacobian, c_residuals, c_cost
     # d(u)/d(tvec x) = fx / z: every point in front of the camera where it is positive.
     if rvec is not start[0] and jacobian[::2, 3].min() <= 0:
@@ -229,13 +246,15 @@ def _gauss_newton(R: np.ndarray, t: np.ndarray, points: np.ndarray, pixels: np.n
     residuals = projected - pixels
     cost = np.einsum('mnk,mnk->m', residuals, residuals)
     active = np.ones(m, dtype=bool)
+    damping = np.zeros(m)
     for _ in range(iterations):
         Jt = J.mT
         H = Jt @ J
         g = Jt @ residuals.reshape(m, -1, 1)
         # A tiny ridge keeps a degenerate view (all points on a line) solvable.
-        delta = np.linalg.solve(H + (1e-12 * H.trace(axis1=1, axis2=2))[:, None, None] * _EYE6, g)[..., 0]
-        # |J delta|^2 = g . delta: how far the step would move the corners, squared and summed.
+        scale = damping[:, None] * H.diagonal(axis1=1, axis2=2) + 1e-12 * H.trace(axis1=1, axis2=2)[:, None]
+        delta = np.linalg.solve(H + scale[..., None] * _EYE6, g)[..., 0]
+        # |J delta|^2 <= g . delta: how far the step would move the corners, squared and summed.
         active &= np.einsum('mi,mi->m', g[..., 0], delta) > tolerance_px**2 * n
         if not active.any():
             break
@@ -244,13 +263,17 @@ def _gauss_newton(R: np.ndarray, t: np.ndarray, points: np.ndarray, pixels: np.n
         c_projected, c_J, c_inv_z = _project(c_R, c_t, points, f, c)
         c_residuals = c_projected - pixels
         c_cost = np.einsum('mnk,mnk->m', c_residuals, c_residuals)
-        active &= (c_cost <= cost) & (c_inv_z.min(axis=(1, 2)) > 0)
-        if active.all():
+        kept = active & (c_cost <= cost) & (c_inv_z.min(axis=(1, 2)) > 0)
+        refused = active & ~kept
+        damping = np.where(refused, np.where(damping > 0, 10.0 * damping, FIRST_DAMPING),
+                           np.where(damping > FIRST_DAMPING, 0.1 * damping, 0.0))
+        active &= damping <= LAST_DAMPING
+        if kept.all():
             R, t, J, residuals, cost = c_R, c_t, c_J, c_residuals, c_cost
-        elif active.any():
-            R[active], t[active], J[active], residuals[active], cost[active] = \
-                c_R[active], c_t[active], c_J[active], c_residuals[active], c_cost[active]
-        else:
+        elif kept.any():
+            R[kept], t[kept], J[kept], residuals[kept], cost[kept] = \
+                c_R[kept], c_t[kept], c_J[kept], c_residuals[kept], c_cost[kept]
+        elif not active.any():
             break
     return R, t, residuals, J, cost
 
