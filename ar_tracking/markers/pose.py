@@ -165,17 +165,17 @@ def refine_poses(rvecs: np.ndarray, tvecs: np.ndarray, points: np.ndarray, pixel
     damped (``FIRST_DAMPING``); a pose stops where its step would move its corners by less than
     ``tolerance_px`` rms (1e-3 px is under 1 % of their standard deviation at 0.2 px corner
     noise). From IPPE's start that is one to four undamped (Gauss-Newton) steps. Few poses go
-    one by one (``_gauss_newton_one``: OpenCV's projectPoints gives residuals and Jacobian in
-    one call, where solvePnPRefineLM spends ~30 us per iteration), many all at once
-    (``_gauss_newton``).
+    one by one (``_refine_one``: OpenCV's projectPoints gives residuals and Jacobian in one
+    call, where solvePnPRefineLM spends ~30 us per iteration), many all at once
+    (``_refine_batch``).
     """
     m = len(points)
     if m >= VECTORISED_FROM_POSES:
-        R, t, residuals, J, cost = _gauss_newton(exp_so3(np.asarray(rvecs, float)), np.array(tvecs, dtype=float),
+        R, t, residuals, J, cost = _refine_batch(exp_so3(np.asarray(rvecs, float)), np.array(tvecs, dtype=float),
                                                  np.asarray(points, float), np.asarray(pixels, float), K,
                                                  iterations, tolerance_px)
     else:
-        parts = zip(*(_gauss_newton_one(r, t_k, P, X, K, iterations, tolerance_px)
+        parts = zip(*(_refine_one(r, t_k, P, X, K, iterations, tolerance_px)
                       for r, t_k, P, X in zip(rvecs, tvecs, points, pixels)))
         # One pose's arrays as a batch of one by a view: np.array's copy costs more than the view.
         R, t, residuals, J, cost = ((part[0][None] if m == 1 else np.array(part)) for part in parts)
@@ -190,8 +190,8 @@ def refine_poses(rvecs: np.ndarray, tvecs: np.ndarray, points: np.ndarray, pixel
 FIRST_DAMPING, LAST_DAMPING = 1e-3, 1e3
 
 
-def _gauss_newton_one(rvec: np.ndarray, tvec: np.ndarray, points: np.ndarray, pixels: np.ndarray, K: np.ndarray,
-                      iterations: int, tolerance_px: float):
+def _refine_one(rvec: np.ndarray, tvec: np.ndarray, points: np.ndarray, pixels: np.ndarray, K: np.ndarray,
+                iterations: int, tolerance_px: float):
     """One pose in OpenCV's (rvec, tvec) with QR steps: (R, t, residuals, J by (dt, dtheta),
     cost). A result with a point behind the camera keeps the start."""
     start = rvec, tvec
@@ -235,7 +235,7 @@ def _gauss_newton_one(rvec: np.ndarray, tvec: np.ndarray, points: np.ndarray, pi
             cost)
 
 
-def _gauss_newton(R: np.ndarray, t: np.ndarray, points: np.ndarray, pixels: np.ndarray, K: np.ndarray,
+def _refine_batch(R: np.ndarray, t: np.ndarray, points: np.ndarray, pixels: np.ndarray, K: np.ndarray,
                   iterations: int, tolerance_px: float):
     """M poses R (M, 3, 3), t (M, 3) in one set of array operations: (R, t, residuals, J, cost).
     The Jacobian each step needs is the one the covariance needs at the end. A candidate
