@@ -123,3 +123,19 @@ def test_every_configured_target_every_frame_with_its_state():
     assert states == [{'marker_7': ('searching', True), 'marker_9': ('searching', True)},
                       {'marker_7': ('tracking', False), 'marker_9': ('searching', True)},
                       {'marker_7': ('lost', True), 'marker_9': ('searching', True)}]
+
+
+def test_degenerate_corners_give_no_pose_and_leave_the_others():
+    """Corners on one line (IPPE finds no pose for them): that marker is left out of the frame
+    (reported unseen), the other marker of the frame is located as usual."""
+    from ar_tracking.camera.model import CameraModel
+    from ar_tracking.markers.detect import Detection
+    camera = CameraModel.from_intrinsics(640, 480, 600.0, 600.0, 319.5, 239.5)
+    tracker = MarkerTracker(TrackerConfig(default_size_m=0.1, marker_ids=(1, 2)))
+    square = np.array([[280.0, 200.0], [360.0, 200.0], [360.0, 280.0], [280.0, 280.0]])
+    line = np.array([[100.0, 100.0], [110.0, 100.0], [120.0, 100.0], [130.0, 100.0]])
+    result = tracker.process_detections(np.zeros((480, 640), np.uint8), [Detection(1, line), Detection(2, square)],
+                                        tracker.pinhole_for(camera), 1)
+    assert [t.name for t in result.targets] == ['marker_2']
+    assert np.allclose(result.targets[0].T_camera_target[:3, 3], [0.0, 0.0, 0.75], atol=1e-3)
+    assert [(t.name, t.state) for t in result.unseen] == [('marker_1', 'searching')]

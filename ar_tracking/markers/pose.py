@@ -344,24 +344,33 @@ def lone_marker_poses(points, pixels, K: np.ndarray, branches: list, sigma_px: l
     """Poses of M lone markers from their corners (4, 3) and ideal pixels (4, 2) (sequences
     of M), IPPE's two solutions of each told apart by its target's ``branches`` with its
     corner noise ``sigma_px``: rotation vectors (M, 3), translations (M, 3), whether each is
-    still ambiguous, and whether it is finite (IPPE on degenerate corners is not).
+    still ambiguous, and whether it is finite (IPPE finds no pose on degenerate corners).
     ``squares[k]``: marker k's corners are ``square_corners`` (IPPE's square solver applies)."""
     found = [cv2.solvePnPGeneric(P, X, K, None, flags=cv2.SOLVEPNP_IPPE_SQUARE if square else cv2.SOLVEPNP_IPPE)[1:]
              for P, X, square in zip(points, pixels, squares)]
     # Python floats from here, 14 a marker (two rvecs, two tvecs, two errors): a few numbers
     # per marker, where numpy's cost per call would dominate.
-    values = np.concatenate([v for rvecs, tvecs, errors in found for v in (*rvecs, *tvecs, errors)]).ravel().tolist()
-    poses, ambiguous = [], []
+    values = np.concatenate([v for rvecs, tvecs, errors in (f if len(f[0]) == 2 else _NO_SOLUTIONS for f in found)
+                             for v in (*rvecs, *tvecs, errors)]).ravel().tolist()
+    poses, ambiguous, finite = [], [], []
     for k, (b, sigma, P) in enumerate(zip(branches, sigma_px, points)):
         v = values[14 * k:14 * k + 14]
+        finite.append(math.isfinite(sum(v)))
+        if not finite[-1]:
+            b.reset()  # nothing to follow: the branches start afresh on the next good frame
+            poses.append(v[0:3] + v[6:9])
+            ambiguous.append(False)
+            continue
         scale = len(P) / (2.0 * sigma**2)
-        chosen, a = b.choose([rotvec_to_quat(v[0:3]), rotvec_to_quat(v[3:6])],
-                                   [scale * v[12] ** 2, scale * v[13] ** 2])
+        chosen, a = b.choose([rotvec_to_quat(v[0:3]), rotvec_to_quat(v[3:6])], [scale * v[12] ** 2, scale * v[13] ** 2])
         poses.append(v[3 * chosen:3 * chosen + 3] + v[6 + 3 * chosen:9 + 3 * chosen])
         ambiguous.append(a)
-    finite = [math.isfinite(sum(pose)) for pose in poses]
     poses = np.array(poses).reshape(-1, 6)
     return poses[:, :3], poses[:, 3:], ambiguous, finite
+
+
+# What stands for IPPE's two solutions where it finds none (degenerate corners).
+_NO_SOLUTIONS = ((np.full((3, 1), np.nan),) * 2, (np.full((3, 1), np.nan),) * 2, np.full((2, 1), np.nan))
 
 
 def _quat_angle(a: tuple, b: tuple) -> float:
