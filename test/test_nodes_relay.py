@@ -2,7 +2,6 @@
 import numpy as np
 import pytest
 from rclpy.qos import ReliabilityPolicy
-from rclpy.serialization import serialize_message
 
 from ar_tracking.errors import ArTrackingError
 from ar_tracking.nodes.relay import RelayNode
@@ -29,7 +28,9 @@ def test_vga_images_come_out_byte_for_byte(ros_context):
         for frame in frames:
             replay.publish('/relay_in', frame)
         received = replay.outputs['/relay_out']
-    assert [serialize_message(m) for m in received] == [serialize_message(f) for f in frames]
+    # Field by field, not by re-serializing both sides: CDR leaves its alignment padding
+    # uninitialised, so two serializations of one message may differ there.
+    assert received == frames
     assert np.array_equal(image_to_array(received[-1]), image_to_array(frames[-1]))
     assert node.counts['relayed'] == 5
     node.destroy_node()
