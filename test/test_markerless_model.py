@@ -98,3 +98,26 @@ def test_a_curve_of_many_short_segments_is_sampled_by_its_length(tmp_path):
     near_rim = 2 * np.pi * 0.02 * 600 / 0.975       # the rim facing the camera, 0.975 m away, in pixels
     # Segment ends are skipped (corners), so a little under one sample per 3 px; one per segment would be 256.
     assert 0.75 * near_rim / 3.0 <= len(samples) <= near_rim / 3.0 + 1, len(samples)
+
+
+def test_edges_hidden_behind_another_part_are_not_sampled(tmp_path):
+    """A plate in front of two cubes, through a distorted lens: one cube wholly behind the plate, one
+    beside it. No sample of the hidden cube, the visible one's front edges all sampled."""
+    from ar_tracking.camera.model import CameraModel
+    from ar_tracking.geometry.transforms import make_transform
+    from ar_tracking.markerless.edges import sample_visible
+
+    plate = trimesh.creation.box(extents=[0.2, 0.2, 0.02])
+    hidden = trimesh.creation.box(extents=[0.05] * 3).apply_translation([0.0, 0.0, 0.15])
+    beside = trimesh.creation.box(extents=[0.05] * 3).apply_translation([0.2, 0.0, 0.15])
+    trimesh.util.concatenate([plate, hidden, beside]).export(tmp_path / 'parts.stl')
+    parts = load_object_model(tmp_path / 'parts.stl', units='m', reference_point=[0, 0, 0])
+    assert not parts.convex
+    camera = CameraModel.from_intrinsics(640, 480, 600.0, 600.0, 319.5, 239.5, D=(-0.1, 0.02, 0, 0, 0))
+    samples = sample_visible(parts, camera, make_transform(np.eye(3), [-0.08, 0.0, 1.0]), step_px=3.0)
+    x, z = samples.points_model[:, 0], samples.points_model[:, 2]
+    assert not np.any((np.abs(x) < 0.03) & (z > 0.1)), 'samples of the cube behind the plate'
+    # The cube beside the plate: the square facing the camera, 0.05 m = 27 px a side at 1.125 m, a sample
+    # every 3 px but near the corners.
+    front = (x > 0.17) & (np.abs(z - 0.125) < 1e-6)
+    assert np.count_nonzero(front) >= 0.8 * 4 * 0.05 * 600 / 1.125 / 3.0, np.count_nonzero(front)

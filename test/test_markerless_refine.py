@@ -153,3 +153,26 @@ def test_still_object_tracks_as_well_as_a_moving_one(box):
     print(f'median position error: still {errors["still"]:.3f} mm, moving {errors["moving"]:.3f} mm')
     assert errors['still'] <= max(1.5 * errors['moving'], 1.0), errors
     assert errors['still'] <= 2.0, errors
+
+
+def test_distance_of_a_thin_flange_seen_from_afar():
+    """The demo's tool (a thin flange with rounded rims on a shaft) at 1.3-1.75 m on a plain floor: the
+    flange's near rim runs a pixel or two inside its outline, the cylinders' outlines are limb-darkened.
+    Refined from the true pose, the distance stays within the issue's half a percent (median)."""
+    from pathlib import Path
+
+    camera = CameraModel.from_intrinsics(640, 480, 525.0, 525.0, 319.5, 239.5)
+    tool = load_object_model(Path(__file__).parents[1] / 'bags' / 'meshes' / 'tool.stl', units='m')
+    floor = np.full((camera.height, camera.width), 120.0, np.float32)
+    rng = np.random.default_rng(0)
+    errors = []
+    for k in range(12):
+        R = matrix_from_rpy(*np.radians([180 + rng.uniform(-30, 30), rng.uniform(-30, 30), rng.uniform(-30, 30)]))
+        T = make_transform(R, [0.0, 0.0, 1.3 + 0.04 * k])
+        T[:3, 3] -= R @ tool.reference_point
+        frame = render_frame(camera, [SceneObject(tool.vertices, tool.faces, T, albedo=0.4)], floor, rng=rng)
+        result = refine_pose(tool, camera, edge_pyramid(frame), T, schedule=((0, 3), (0, 3), (0, 2), (0, 1), (0, 1)),
+                             iterations=12)
+        errors.append(np.linalg.norm(result.T_camera_model[:3, 3]) / np.linalg.norm(T[:3, 3]) - 1)
+    print(f'thin flange: distance errors {np.round(np.array(errors) * 100, 2).tolist()} %')
+    assert np.median(np.abs(errors)) <= 0.005, errors

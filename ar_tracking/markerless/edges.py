@@ -3,6 +3,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from scipy.spatial import cKDTree
 
 from ar_tracking.camera.model import CameraModel
 from ar_tracking.markerless.model import ObjectModel
@@ -13,6 +14,8 @@ _NEAR_M = 0.01
 # Depth test slack: relative and absolute (rasterised depth is exact at pixel centres only).
 _DEPTH_TOLERANCE = 0.005
 _DEPTH_TOLERANCE_M = 0.002
+# Edges side by side and within this angle of parallel are one edge to the image once blurred together.
+_PARALLEL_COS = np.cos(np.radians(25.0))
 
 
 @dataclass
@@ -44,24 +47,33 @@ def visible_edges(model: ObjectModel, T_camera_model: np.ndarray) -> np.ndarray:
     exactly one does (the silhouette). Self-occlusion of a non-convex model is decided
     later, per sample, by a depth test (``sample_visible``).
     """
+    silhouette, crease_shown = _edge_kinds(model, T_camera_model)
+    return np.nonzero(silhouette | crease_shown)[0]
+
+
+def _edge_kinds(model: ObjectModel, T_camera_model: np.ndarray) -> tuple:
+    """(E,) bool each: occluding contours (one face towards the camera, one away, or a boundary),
+    and creases that show because a face of theirs looks at the camera."""
     front = front_facing(model, T_camera_model)
     f0, f1 = model.edge_faces[:, 0], model.edge_faces[:, 1]
     front0 = front[f0]
     front1 = np.where(f1 >= 0, front[np.maximum(f1, 0)], False)
     has_two = f1 >= 0
-    silhouette = has_two & (front0 != front1)
-    crease_shown = model.edge_is_crease & (front0 | front1)
-    return np.nonzero(silhouette | crease_shown)[0]
+    return has_two & (front0 != front1), model.edge_is_crease & (front0 | front1)
 
 
 def sample_visible(model: ObjectModel, camera: CameraModel, T_camera_model: np.ndarray, step_px: float = 6.0,
-                   max_samples: int = 600, occlusion_map: np.ndarray | None = None) -> EdgeSamples:
+                   max_samples: int = 600, occlusion_map: 'OcclusionMap | None' = None,
+                   separation_px: float = 0.0) -> EdgeSamples:
     """Points every ``step_px`` along the visible edges (one per segment for a planar template).
 
-    For a non-convex model, ``occlusion_map`` (from ``occlusion_map()``, at a nearby pose)
-    saves rendering the model's depth again.
+    For a non-convex model, ``occlusion_map`` (from ``self_occlusion_map()``, at a nearby pose)
+    saves rendering the model's depth again. With ``separation_px``, samples of parallel edges
+    closer together than that are left out, except those of occluding contours (see
+    ``_crowded``).
     """
-    edges = visible_edges(model, T_camera_model)
+    silhouette, crease_shown = _edge_kinds(model, T_camera_model)
+    edges = np.nonzero(silhouette | crease_shown)[0]
     R, t = T_camera_model[:3, :3], T_camera_model[:3, 3]
     seg = model.edge_points[edges]                          # (E, 2, 3)
     seg_camera = seg @ R.T + t
@@ -72,6 +84,7 @@ def sample_visible(model: ObjectModel, camera: CameraModel, T_camera_model: np.n
     # Pinhole length is enough to decide how many samples a segment gets.
     ends = seg_camera[:, :, :2] / seg_camera[:, :, 2:3] * [camera.fx, camera.fy]
     length_px = np.linalg.norm(ends[:, 1] - ends[:, 0], axis=1)
+    step = step_px
     if model.planar:
         counts = np.ones(len(edges), np.int64)
     else:
@@ -92,9 +105,10 @@ def sample_visible(model: ObjectModel, camera: CameraModel, T_camera_model: np.n
     points = a + frac[:, None] * (b - a)
     tangent = (b - a) / np.linalg.norm(b - a, axis=1, keepdims=True)
     # A tangent step of ~1 px at the sample's depth gives the image direction of the edge.
-    depth = (points @ R.T + t)[:, 2]
+    points_camera = points @ R.T + t
+    depth = points_camera[:, 2]
     delta = (depth / camera.fx)[:, None] * tangent
-    projected = project(camera, np.vstack([points, points + delta]) @ R.T + t)
+    projected = project(camera, np.vstack([points_camera, (points + delta) @ R.T + t]))
     pixels, ahead = projected[:len(points)], projected[len(points):]
     direction = ahead - pixels
     norm = np.linalg.norm(direction, axis=1, keepdims=True)
@@ -102,24 +116,84 @@ def sample_visible(model: ObjectModel, camera: CameraModel, T_camera_model: np.n
     if not model.convex and ok.any():
         if occlusion_map is None:
             occlusion_map = self_occlusion_map(model, camera, T_camera_model)
-        col = np.clip(np.rint(pixels[ok, 0]).astype(int), 0, camera.width - 1)
-        row = np.clip(np.rint(pixels[ok, 1]).astype(int), 0, camera.height - 1)
-        ok[ok] = occlusion_map[row, col] >= depth[ok] * (1 - _DEPTH_TOLERANCE) - _DEPTH_TOLERANCE_M
+        ok[ok] = occlusion_map.shows(points_camera[ok], camera)
     normals = np.stack([-direction[:, 1], direction[:, 0]], 1) / np.maximum(norm, 1e-12)
-    return EdgeSamples(points[ok], pixels[ok], normals[ok], edges[owner][ok])
+    samples = EdgeSamples(points[ok], pixels[ok], normals[ok], edges[owner][ok])
+    if separation_px > 0 and not model.planar and len(samples) > 1:
+        contour = silhouette | (model.edge_faces[:, 1] < 0)
+        samples = samples.subset(~_crowded(samples, contour[samples.edge_index], separation_px, step))
+    return samples
 
 
-def self_occlusion_map(model: ObjectModel, camera: CameraModel, T_camera_model: np.ndarray) -> np.ndarray:
-    """(H, W) float32: the farthest model depth in each pixel's 3x3 neighbourhood (1e9 where empty).
+def _crowded(samples: EdgeSamples, contour: np.ndarray, separation_px: float, step_px: float) -> np.ndarray:
+    """(S,) True for samples of an edge that runs beside a parallel one closer than ``separation_px``.
 
-    From the simulator's z-buffer of the model itself. An edge point shows where this is not
-    nearer than the point: on an edge one side is the edge's own face or the background,
-    never both sides a nearer surface of the model.
+    Blurred, two such edges make one image edge, which the outer (an occluding contour, the
+    strong one against the background) dominates: a crease just inside it (the near rim of a
+    thin flange seen from afar) would take the contour's edge for its own and pull the model
+    outwards, i.e. nearer. Beside a contour only the contour stays; two creases both go.
+    Side by side means a sample of the other edge within half a sampling step along the edge,
+    so the neighbours along one curve (a step apart) are not taken for a second edge.
     """
-    from ar_tracking.render import render_depth
+    i, j = cKDTree(samples.pixels).query_pairs(float(np.hypot(separation_px, 0.5 * step_px)),
+                                               output_type='ndarray').T
+    d = samples.pixels[j] - samples.pixels[i]
+    n = samples.normals[i]
+    across = np.abs(np.einsum('ij,ij->i', d, n))
+    along = np.abs(n[:, 0] * d[:, 1] - n[:, 1] * d[:, 0])
+    side = ((samples.edge_index[i] != samples.edge_index[j]) & (across < separation_px) & (along <= 0.5 * step_px)
+            & (np.abs(np.einsum('ij,ij->i', n, samples.normals[j])) >= _PARALLEL_COS))
+    i, j = i[side], j[side]
+    crowded = np.zeros(len(samples), bool)
+    crowded[i[~contour[i]]] = True
+    crowded[j[~contour[j]]] = True
+    return crowded
 
-    zbuffer, _ = render_depth(camera, T_camera_model, model.render_mesh)
-    return cv2.dilate(np.where(np.isfinite(zbuffer), zbuffer, 1e9).astype(np.float32), np.ones((3, 3), np.uint8))
+
+@dataclass
+class OcclusionMap:
+    """The model's own z-buffer around it, in the ideal (pinhole) image: ``farthest`` (h, w) float32
+    holds the farthest model depth in each pixel's 3x3 neighbourhood (1e9 where empty), pixel (0, 0)
+    being ideal pixel ``origin``."""
+    farthest: np.ndarray
+    origin: np.ndarray
+
+    def shows(self, points_camera: np.ndarray, camera: CameraModel) -> np.ndarray:
+        """(N,) bool: which camera-frame points no nearer surface of the model hides.
+
+        An edge point shows where the map is not nearer than the point: on an edge one side is
+        the edge's own face or the background, never both sides a nearer surface of the model.
+        """
+        uv = points_camera[:, :2] / points_camera[:, 2:3] * [camera.fx, camera.fy] + [camera.cx, camera.cy]
+        cr = np.rint(uv - self.origin).astype(np.int64)
+        h, w = self.farthest.shape
+        inside = (cr[:, 0] >= 0) & (cr[:, 0] < w) & (cr[:, 1] >= 0) & (cr[:, 1] < h)
+        depth = points_camera[:, 2]
+        out = np.ones(len(points_camera), bool)
+        out[inside] = (self.farthest[cr[inside, 1], cr[inside, 0]]
+                       >= depth[inside] * (1 - _DEPTH_TOLERANCE) - _DEPTH_TOLERANCE_M)
+        return out
+
+
+def self_occlusion_map(model: ObjectModel, camera: CameraModel, T_camera_model: np.ndarray) -> OcclusionMap:
+    """The model's z-buffer at a pose (the simulator's rasteriser), only over the model's own box in
+    the ideal image: the depth test needs no distortion remap and no empty image around the model."""
+    from ar_tracking.render import Canvas, rasterize_mesh
+
+    P = model.vertices @ T_camera_model[:3, :3].T + T_camera_model[:3, 3]
+    ahead = P[:, 2] > _NEAR_M
+    uv = P[ahead, :2] / P[ahead, 2:3] * [camera.fx, camera.fy] + [camera.cx, camera.cy]
+    # A model reaching behind the camera projects without bound: its box is cut to twice the image.
+    lo = np.floor(np.maximum(uv.min(axis=0), [-camera.width, -camera.height])) - 2 if len(uv) else np.zeros(2)
+    hi = np.ceil(np.minimum(uv.max(axis=0), [2 * camera.width, 2 * camera.height])) + 2 if len(uv) else np.ones(2)
+    w, h = (hi - lo + 1).astype(int)
+    K = camera.K.astype(float).copy()
+    K[0, 2] -= lo[0]
+    K[1, 2] -= lo[1]
+    zbuffer, _ = rasterize_mesh(Canvas(K, int(w), int(h), None, None, int(w), int(h)), T_camera_model,
+                                model.render_mesh)
+    farthest = cv2.dilate(np.where(np.isfinite(zbuffer), zbuffer, 1e9).astype(np.float32), np.ones((3, 3), np.uint8))
+    return OcclusionMap(farthest, lo)
 
 
 def project(camera: CameraModel, points_camera: np.ndarray) -> np.ndarray:

@@ -5,7 +5,10 @@ gradient whose direction agrees with the normal (polarity-free, so it survives a
 monotonic or non-linear change of illumination), to sub-pixel precision. The pose then
 minimises the point-to-edge-line distances with Tukey weights re-estimated every
 iteration, so edges hidden by an occluder (their match lands on the occluder's texture)
-stop pulling. Coarse-to-fine over an image pyramid widens the capture range.
+stop pulling. Coarse-to-fine over an image pyramid widens the capture range. Model edges
+running side by side closer than the level's blur are left out but for the occluding contour
+among them (``edges.sample_visible``): the image shows them as one edge, which the others would
+take for theirs.
 """
 from dataclasses import dataclass
 
@@ -23,11 +26,20 @@ ORIENTATION_COS = np.cos(np.radians(30.0))
 MIN_GRADIENT = 4.0
 # A sample counts as matched for the score when its final edge distance is within this (pixels).
 SCORE_DISTANCE_PX = 1.5
+# ... and towards the support with the weight (1 - (d / SUPPORT_PX)^2)^2 of its distance d.
+SUPPORT_PX = 1.0
 TUKEY_C = 4.685
 # Step (metres and radians) below which the pose has converged.
 CONVERGED = 1e-5
 # Translation and rotation about the optical axis: the similarity-like part of a pose.
 IN_PLANE = np.array([0, 1, 2, 5])
+# Smoothing (pixels) of the full-resolution image before its gradient. The gradient peak of an edge moves
+# towards the side whose intensity slopes away from it (the limb-darkened rim of a lit cylinder) by
+# sigma^2 times that slope over the step: the wider the blur, the larger a small object's outline and
+# the nearer its depth. Coarser levels (detection, capture range) keep sigma 1.
+FULL_RESOLUTION_SIGMA = 0.5
+# Parallel model edges closer than this (pixels of the level searched) blur into one image edge.
+SEPARATION_PX = 2.5
 
 
 @dataclass
@@ -60,7 +72,7 @@ class EdgePyramid:
         if level not in self._edges:
             while len(self._images) <= level:
                 self._images.append(cv2.pyrDown(self._images[-1]))
-            smooth = cv2.GaussianBlur(self._images[level], (0, 0), 1.0)
+            smooth = cv2.GaussianBlur(self._images[level], (0, 0), FULL_RESOLUTION_SIGMA if level == 0 else 1.0)
             gx = cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
             gy = cv2.Sobel(smooth, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
             self._edges[level] = EdgeImage(gx, gy, 0.5 ** level)
@@ -116,23 +128,24 @@ class RefineResult:
     n_samples: int
     covariance: np.ndarray  # 6x6 of (translation, rotation) of the model frame, camera axes
     residual_px: float      # robust RMS of the inlier edge distances
+    # Matched samples, each weighted by how close its edge lies: a true pose's edges sit within a few
+    # tenths of a pixel, edges a wrong pose happens to meet (texture, clutter) anywhere up to the
+    # score's distance, so this tells poses apart where equal scores do not.
+    support: float
 
 
-def _pinhole_jacobian(camera: CameraModel, P: np.ndarray) -> np.ndarray:
-    """(S, 2, 6): d(ideal pixel)/d(left se(3) perturbation [t, w]) at camera-frame points P."""
+def _normal_jacobian(camera: CameraModel, P: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """(S, 6): d(ideal pixel . normal)/d(left se(3) perturbation [t, w]) at camera-frame points P.
+
+    The point moves by dt + w x P, so the row is a = n^T d(pixel)/dP for the translation and
+    (P x a) for the rotation.
+    """
     x, y, z = P[:, 0], P[:, 1], P[:, 2]
     iz = 1.0 / z
-    du_dP = np.zeros((len(P), 2, 3))
-    du_dP[:, 0, 0] = camera.fx * iz
-    du_dP[:, 0, 2] = -camera.fx * x * iz * iz
-    du_dP[:, 1, 1] = camera.fy * iz
-    du_dP[:, 1, 2] = -camera.fy * y * iz * iz
-    dP = np.zeros((len(P), 3, 6))
-    dP[:, :, :3] = np.eye(3)
-    dP[:, 0, 4], dP[:, 0, 5] = P[:, 2], -P[:, 1]
-    dP[:, 1, 3], dP[:, 1, 5] = -P[:, 2], P[:, 0]
-    dP[:, 2, 3], dP[:, 2, 4] = P[:, 1], -P[:, 0]
-    return du_dP @ dP
+    a0 = normals[:, 0] * camera.fx * iz
+    a1 = normals[:, 1] * camera.fy * iz
+    a2 = -(a0 * x + a1 * y) * iz
+    return np.column_stack([a0, a1, a2, y * a2 - z * a1, z * a0 - x * a2, x * a1 - y * a0])
 
 
 def _ideal(camera: CameraModel, pixels: np.ndarray) -> np.ndarray:
@@ -173,13 +186,13 @@ def _gauss_newton(camera, T, points_model, targets_ideal, normals_ideal, valid, 
         if np.count_nonzero(weights) < 6:
             break
         cost = _tukey_cost(r, sigma)
-        J = np.einsum('ij,ijk->ik', normals_ideal, _pinhole_jacobian(camera, P))[:, free]
+        J = _normal_jacobian(camera, P, normals_ideal)[:, free]
         Jw = J * weights[:, None]
         H = Jw.T @ J
         g = Jw.T @ r
         for _ in range(5):
             delta = np.zeros(6)
-            delta[free] = -np.linalg.solve(H + lam * np.diag(np.diag(H)) + np.eye(len(g)) * 1e-12, g)
+            delta[free] = -np.linalg.solve(H + np.diag(lam * np.diag(H) + 1e-12), g)
             candidate = make_transform(rotvec_to_matrix(delta[3:]), delta[:3]) @ T
             r_new, P_new = _residuals(camera, candidate, points_model, targets_ideal, normals_ideal, valid)
             if _tukey_cost(r_new, sigma) <= cost:
@@ -209,7 +222,8 @@ def refine_pose(model: ObjectModel, camera: CameraModel, pyramid: EdgePyramid, T
     occlusion = None if model.convex else self_occlusion_map(model, camera, T)
     for level_index, range_px, *dof in schedule:
         level = pyramid[level_index]
-        samples = sample_visible(model, camera, T, step_px=step_px, max_samples=max_samples, occlusion_map=occlusion)
+        samples = sample_visible(model, camera, T, step_px=step_px, max_samples=max_samples, occlusion_map=occlusion,
+                                 separation_px=SEPARATION_PX / level.scale)
         if len(samples) < 12:
             return None
         offsets, found = search_edges(level, samples, range_px)
@@ -229,29 +243,33 @@ def refine_pose(model: ObjectModel, camera: CameraModel, pyramid: EdgePyramid, T
         T = _gauss_newton(camera, T, s.points_model, targets_ideal, normals_ideal, found,
                           floor_px=0.5 / level.scale, iterations=iterations,
                           free=IN_PLANE if dof and dof[0] == 4 else slice(None))
-    samples = sample_visible(model, camera, T, step_px=step_px, max_samples=max_samples, occlusion_map=occlusion)
+    samples = sample_visible(model, camera, T, step_px=step_px, max_samples=max_samples, occlusion_map=occlusion,
+                             separation_px=SEPARATION_PX)
     if len(samples) < 12:
         return None
-    score, residual, H, sigma = _score(camera, pyramid[0], samples, T)
+    score, support, residual, H, sigma = _score(camera, pyramid[0], samples, T)
     cov = np.linalg.pinv(H) * sigma ** 2 if H is not None else np.full((6, 6), np.nan)
-    return RefineResult(T, score, len(samples), cov, residual)
+    return RefineResult(T, score, len(samples), cov, residual, support)
 
 
 def _score(camera, level0: EdgeImage, samples: EdgeSamples, T):
-    """Fraction of samples with an agreeing edge within SCORE_DISTANCE_PX, plus fit statistics."""
+    """Fraction of samples with an agreeing edge within SCORE_DISTANCE_PX, the support, plus fit statistics."""
     offsets, found = search_edges(level0, samples, 3)
     nearest = np.argmin(np.where(found, np.abs(offsets), np.inf), axis=1)
     offset = offsets[np.arange(len(samples)), nearest]
-    matched = found[np.arange(len(samples)), nearest] & (np.abs(offset) <= SCORE_DISTANCE_PX)
+    has_edge = found[np.arange(len(samples)), nearest]
+    matched = has_edge & (np.abs(offset) <= SCORE_DISTANCE_PX)
     score = float(np.count_nonzero(matched)) / len(samples)
+    near = has_edge & (np.abs(offset) < SUPPORT_PX)
+    support = float(np.sum((1 - (offset[near] / SUPPORT_PX) ** 2) ** 2))
     if np.count_nonzero(matched) < 6:
-        return score, float('nan'), None, float('nan')
+        return score, support, float('nan'), None, float('nan')
     s = samples.subset(matched)
     r = offset[matched]
     P = s.points_model @ T[:3, :3].T + T[:3, 3]
-    J = np.einsum('ij,ijk->ik', s.normals, _pinhole_jacobian(camera, P))
+    J = _normal_jacobian(camera, P, s.normals)
     sigma = max(float(np.sqrt(np.mean(r * r))), 0.05)
-    return score, float(np.sqrt(np.mean(r * r))), J.T @ J, sigma
+    return score, support, float(np.sqrt(np.mean(r * r))), J.T @ J, sigma
 
 
 def covariance_at_point(cov_model: np.ndarray, point_camera: np.ndarray) -> np.ndarray:
