@@ -8,21 +8,23 @@ principal point, a distance change a scaling, both applied when the search runs.
 views are cached on disk.
 
 Matching is LINE-2D-like: image gradient orientations are quantised into 8 bins over
-180 degrees (polarity-free), spread over a neighbourhood, and turned into 8 response
-maps of |cos| between a template point's orientation and the best orientation near each
-pixel. A template's score at a position is the mean response over its points: the
-fraction of model edge points that find an agreeing edge, insensitive to any monotonic
-grey-level change. Each distance step runs, for the views of the ``view_step_deg`` grid, on
-the pyramid level that keeps its templates ~7 px in radius, all templates of a level in one
-sparse matrix product. The best coarse matches are scored again one level finer on thinned
-edges (tighter spread, a third of a step either way in roll and distance, nearby positions);
-the best distinct ones once more a level finer still, without spread, against the trained
-views around theirs (the coarse view step is too coarse a start for the refinement). The best
-of those become 6-DoF poses, are refined by ``refine.refine_pose`` and must stay inside the
-pose range. Everything that does not depend on the image (the finer check's points of every
-template as offsets into flattened response maps) is built once per detector, so the finer
-checks are table look-ups; ``SearchEffort`` sets the grid step and how many matches are
-checked and refined.
+180 degrees (polarity-free), spread over a neighbourhood at a weight falling with the
+distance, and turned into 8 response maps of |cos| between a template point's orientation
+and the best orientation near each pixel. A template's score at a position is the mean
+response over its points: the fraction of model edge points that find an agreeing edge,
+insensitive to any monotonic grey-level change. Each distance step runs, for the views of the
+``view_step_deg`` grid, on the pyramid level that keeps its templates ~7 px in radius, all
+templates of a level in one sparse matrix product. The best coarse matches are scored again
+one level finer on thinned edges (tighter spread, a third of a step either way in roll and
+distance, nearby positions); the best distinct ones once more a level finer still, without
+spread, against the trained views around theirs (the coarse view step is too coarse a start
+for the refinement). The best distinct poses of those, and the best of other places, become
+candidates (``Search``): each is refined by ``refine.refine_pose`` within the pose range, the
+best by support refined again at full resolution (after trying it tilted), and the best of
+those must reach ``min_score``. Everything that does not depend on the image (the finer
+check's points of every template as offsets into flattened response maps) is built once per
+detector, so the finer checks are table look-ups; ``SearchEffort`` sets the grid step and how
+many matches are checked and refined.
 """
 import hashlib
 import json
@@ -39,12 +41,14 @@ from ar_tracking.markerless.edges import sample_visible
 from ar_tracking.markerless.model import ObjectModel
 from ar_tracking.markerless.refine import EdgeImage, RefineResult, refine_pose
 
-CACHE_VERSION = 4
+CACHE_VERSION = 5
 N_BINS = 8
 # Template radius (pixels) wanted at the pyramid level the coarse search runs on.
 SEARCH_RADIUS_PX = 7.0
-# Spread of the orientation maps (pixels at the search level): a template point finds its edge within it.
+# Spread of the orientation maps (pixels at the search level): a template point finds its edge within it,
+# at a weight falling with the distance.
 SPREAD_PX = 2
+SPREAD_WEIGHTS = (1.0, 0.75, 0.5)
 # Gradient magnitude (grey levels per pixel) an image point needs to vote, at most (see VOTE_PERCENTILE).
 VOTE_GRADIENT = 15.0
 MIN_VOTE_GRADIENT = 5.0
@@ -66,9 +70,13 @@ VIEW_SUBDIVIDE = 2
 # without spread, where a view 10 degrees off no longer matches as well as the right one.
 DESCEND_SHIFT_PX = 1
 # Passes of the final refinement (level, search range): many short ones at full resolution, where a
-# thin tool's depth is decided by a fraction of a pixel.
-FINAL_SCHEDULE = ((0, 3), (0, 2), (0, 1), (0, 1))
+# thin tool's depth is decided by a fraction of a pixel, the first two wide enough for a start a degree
+# or two off.
+FINAL_SCHEDULE = ((0, 3), (0, 3), (0, 2), (0, 1), (0, 1))
 FINAL_ITERATIONS = 12
+# Tilts of a quick result tried before the final refinement (degrees), each aligned by these passes.
+TILT_DEG = 10.0
+TILT_SCHEDULE = ((1, 3),)
 
 
 class DetectionError(ArTrackingError):
@@ -98,8 +106,8 @@ class SearchEffort:
     final_candidates: int
 
 
-# 'fast' meets 0.3 s over +-30 deg / full roll / 0.8-2.5 m (bench/bench_markerless.py); 'thorough' is the
-# round-2 search, 2-3x slower, which the demo's tool (re-detected near the camera) needs.
+# 'fast' meets 0.3 s over +-30 deg / full roll / 0.8-2.5 m (bench/bench_markerless.py); 'thorough', about
+# twice as slow, keeps twice the matches at every stage, which the demo's small tool next to a marker map needs.
 EFFORTS = {
     'fast': SearchEffort(3, 150, 2, 20, 8, 8, 2, ((2, 6, 4), (1, 4, 4), (1, 3)), 2),
     'thorough': SearchEffort(2, 300, 3, 40, 24, 12, 4, ((2, 6, 4), (1, 4, 4), (1, 4), (1, 3)), 3),
@@ -245,29 +253,47 @@ def _ridge(mag: np.ndarray, angle: np.ndarray) -> np.ndarray:
 
 
 def _orientation_responses(level: EdgeImage, spread_px: int = SPREAD_PX, thin: bool = False) -> np.ndarray:
-    """(N_BINS, H, W) float32: best |cos| between each bin and the spread image orientations.
+    """(N_BINS, H, W) uint8: 255 x the best |cos| between each bin and the spread image orientations, an
+    orientation r pixels away counting SPREAD_WEIGHTS[r] as much as one in place (bytes: the finer checks
+    gather millions of them, cheaper than floats).
 
+    Without the fall-off, near the object (or any dense clutter) every template would score
+    ~1 within the spread and the right one could not outrank its neighbours in view and roll.
     ``thin`` keeps only the edges' ridges: a blurred edge votes over several pixels across,
     which lets a template a pixel or two off (a neighbouring view) match as well as the right one.
     """
     mag = np.sqrt(level.gx ** 2 + level.gy ** 2)
     angle = np.mod(np.arctan2(level.gy, level.gx), np.pi)
     bins = np.minimum((angle / np.pi * N_BINS).astype(np.int32), N_BINS - 1)
-    kernel = np.ones((2 * spread_px + 1, 2 * spread_px + 1), np.uint8)
-    mask = np.zeros(mag.shape, np.uint8)
     # A dull object on a plain floor has weak edges, a textured scene strong ones everywhere: the
     # threshold follows the image, between MIN_VOTE_GRADIENT and VOTE_GRADIENT.
     strong = mag >= np.clip(np.percentile(mag, VOTE_PERCENTILE), MIN_VOTE_GRADIENT, VOTE_GRADIENT)
     if thin:
         strong &= _ridge(mag, angle)
-    for b in range(N_BINS):
-        mask |= cv2.dilate(((bins == b) & strong).astype(np.uint8), kernel) << b
+    votes = [((bins == b) & strong).astype(np.uint8) for b in range(N_BINS)]
+    out = None
+    for radius in range(spread_px + 1):
+        kernel = np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)
+        mask = np.zeros(mag.shape, np.uint8)
+        for b in range(N_BINS):
+            mask |= (cv2.dilate(votes[b], kernel) if radius else votes[b]) << b
+        response = np.take(_RESPONSE_LUTS[radius], mask, axis=1)
+        out = response if out is None else np.maximum(out, response, out=out)
+    return out
+
+
+def _bin_lut() -> np.ndarray:
+    """(N_BINS, 256): best |cos| between each bin and the bins present in a bit mask."""
     centres = (np.arange(N_BINS) + 0.5) * np.pi / N_BINS
     lut = np.zeros((N_BINS, 256), np.float32)
     for m in range(1, 256):
         present = [b for b in range(N_BINS) if m >> b & 1]
         lut[:, m] = np.abs(np.cos(centres[:, None] - centres[present][None, :])).max(axis=1)
-    return lut[:, mask]
+    return lut
+
+
+# Per spread radius: the bytes a bit mask of bins gives each bin, the weight of that radius included.
+_RESPONSE_LUTS = [np.rint(255 * weight * _bin_lut()).astype(np.uint8) for weight in SPREAD_WEIGHTS]
 
 
 @dataclass
@@ -281,6 +307,12 @@ def _place(pixel) -> tuple:
     return int(pixel[0] // PLACE_RADIUS_PX), int(pixel[1] // PLACE_RADIUS_PX)
 
 
+def _near_any(T: np.ndarray, poses: list, distance_m: float) -> bool:
+    """Whether T is within 2 % of the distance and 10 degrees of one of ``poses``."""
+    return any(np.linalg.norm(T[:3, 3] - c[:3, 3]) < 0.02 * distance_m
+               and rotation_angle_deg(T[:3, :3].T @ c[:3, :3]) < 10 for c in poses)
+
+
 def _best_per_place(score: np.ndarray, pixels: np.ndarray, per_place: int) -> np.ndarray:
     """Indices of the best ``per_place`` matches of every place (full-resolution ``pixels`` (E, 2))."""
     cells = (pixels // PLACE_RADIUS_PX).astype(np.int64)
@@ -290,6 +322,21 @@ def _best_per_place(score: np.ndarray, pixels: np.ndarray, per_place: int) -> np
     first = np.r_[0, np.nonzero(np.diff(sorted_cell))[0] + 1]
     rank = np.arange(len(order)) - np.repeat(first, np.diff(np.r_[first, len(order)]))
     return order[rank < per_place]
+
+
+def _best_rows(scores: np.ndarray, m: int) -> np.ndarray:
+    """(columns, m): the rows of the m best scores of every column. A few argmax passes, each
+    masking what it found: partitioning every column of a tall matrix costs several times more."""
+    columns = np.arange(scores.shape[1])
+    picks, saved = [], []
+    for _ in range(m):
+        best = scores.argmax(axis=0)
+        picks.append(best)
+        saved.append(scores[best, columns])
+        scores[best, columns] = -np.inf
+    for best, value in zip(picks, saved):
+        scores[best, columns] = value
+    return np.stack(picks, axis=1)
 
 
 def _shifted_responses(response: np.ndarray, keys: np.ndarray, pad: int, grid_shape: tuple,
@@ -315,20 +362,21 @@ def _shifted_responses(response: np.ndarray, keys: np.ndarray, pad: int, grid_sh
 
 
 def _best_shifted_mean(flat: np.ndarray, index: np.ndarray, width: int, radius: int) -> np.ndarray:
-    """Mean of ``flat[index]`` over the last axis for every shift within +-radius pixels (row width
-    ``width``): shape index.shape[:-1] + ((2 radius + 1)^2,), shifts row-major from (-radius, -radius)."""
+    """Mean of ``flat[index]`` (response bytes, as |cos| in [0, 1]) over the last axis for every
+    shift within +-radius pixels (row width ``width``): shape index.shape[:-1] + ((2 radius + 1)^2,),
+    shifts row-major from (-radius, -radius)."""
     side = 2 * radius + 1
     out = np.empty(index.shape[:-1] + (side * side,), np.float32)
     for k in range(side * side):
         dy, dx = divmod(k, side)
-        out[..., k] = flat[index + ((dy - radius) * width + dx - radius)].mean(axis=-1)
-    return out
+        out[..., k] = flat[index + ((dy - radius) * width + dx - radius)].sum(axis=-1, dtype=np.int32)
+    return out * np.float32(1.0 / (255 * index.shape[-1]))
 
 
 def _padded_flat(response: np.ndarray, pad: int) -> tuple:
     """The response maps zero-padded by ``pad`` and flattened, with the padded (H, W)."""
     n, H, W = response.shape
-    padded = np.zeros((n, H + 2 * pad, W + 2 * pad), np.float32)
+    padded = np.zeros((n, H + 2 * pad, W + 2 * pad), response.dtype)
     padded[:, pad:pad + H, pad:pad + W] = response
     return padded.reshape(-1), padded.shape[1:]
 
@@ -470,7 +518,7 @@ class Detector:
         fine_responses = {}
         found = []   # per level: (finer score, full-resolution pixel, level, template, position at the finer level)
         for level, (keys, rows, params, pad) in self._sparse.items():
-            response = _orientation_responses(pyramid[level])
+            response = _orientation_responses(pyramid[level]).astype(np.float32) * np.float32(1 / 255)
             _, H, W = response.shape
             ys, xs = np.mgrid[0:H:self.effort.grid_step_px, 0:W:self.effort.grid_step_px]
             # Only where edges are dense enough for a template to land: most of the image is background.
@@ -490,9 +538,8 @@ class Detector:
             position = best[t, j]
             # Clutter elsewhere can take every template's best positions: each position also keeps its
             # own best templates, so the object is among the matches wherever it is.
-            m = min(TEMPLATES_PER_POSITION, n_t)
-            own = np.argpartition(np.ascontiguousarray(scores.T), n_t - m, axis=1)[:, n_t - m:]
-            p2, t2 = np.repeat(np.arange(n_p), m), own.reshape(-1)
+            own = _best_rows(scores, min(TEMPLATES_PER_POSITION, n_t))
+            p2, t2 = np.repeat(np.arange(n_p), own.shape[1]), own.reshape(-1)
             keep = scores[t2, p2] >= self.coarse_min_score
             pairs = np.unique(np.concatenate([t * n_p + position, t2[keep] * n_p + p2[keep]]))
             t, position = pairs // n_p, pairs % n_p
@@ -522,8 +569,7 @@ class Detector:
         chosen, poses, places = [], [], set()
         for match in verified:
             T = self._pose(*match[1:5])
-            if any(np.linalg.norm(T[:3, 3] - c[:3, 3]) < 0.02 * match[4]
-                   and rotation_angle_deg(T[:3, :3].T @ c[:3, :3]) < 10 for c in poses):
+            if _near_any(T, poses, match[4]):
                 continue
             chosen.append(match)
             poses.append(T)
@@ -536,17 +582,24 @@ class Detector:
             if _place(match[1]) not in places:
                 chosen.append(match)
                 places.add(_place(match[1]))
-        descended = sorted((self._descend(pyramid, fine_responses, m) for m in chosen), key=lambda f: -f[0])
+        # Distinct matches can descend onto the same pose: each pose is refined once, which leaves its slot to
+        # another.
+        descended, poses = [], []
+        for match in sorted((self._descend(pyramid, fine_responses, m) for m in chosen), key=lambda f: -f[0]):
+            T = self._pose(*match[1:5])
+            if not _near_any(T, poses, match[4]):
+                descended.append((match, T))
+                poses.append(T)
         # Clutter can outscore the object here too: the best of each other place stays in.
         kept = descended[:self.effort.max_candidates]
-        places = {_place(f[1]) for f in kept}
-        for match in descended[self.effort.max_candidates:]:
+        places = {_place(match[1]) for match, _ in kept}
+        for match, T in descended[self.effort.max_candidates:]:
             if len(kept) >= self.effort.max_candidates + self.effort.extra_candidates:
                 break
             if _place(match[1]) not in places:
-                kept.append(match)
+                kept.append((match, T))
                 places.add(_place(match[1]))
-        return [Candidate(score, self._pose(u, view_index, roll, d)) for score, u, view_index, roll, d in kept]
+        return [Candidate(match[0], T) for match, T in kept]
 
     def _descend(self, pyramid, responses: dict, match: tuple) -> tuple:
         """One verified match checked a level finer again, against the trained views around its view (half
@@ -609,51 +662,122 @@ class Detector:
                             float(dists[t[i], combo[i]]), roll_step, ratio, fine))
         return out
 
-    def _in_range(self, T_camera_model: np.ndarray) -> bool:
-        """Whether a refined pose lies in the searched range (margin: one view step, 10 % of distance).
+    def in_range(self, T_camera_model: np.ndarray) -> bool:
+        """Whether a refined pose lies in the searched range (margin: one view step in longitude, latitude
+        and roll, 10 % of distance).
 
         A pose outside it is a false match, e.g. one face of a box taken for the whole box
-        seen head-on: every model edge of that view matches, so its score alone cannot tell.
+        seen head-on: every model edge of that view matches, so its score alone cannot tell;
+        or a symmetric object turned onto itself (a square head a quarter turn round), which
+        only the range tells from the pose it was set to find.
         """
         pr = self.shape.pose_range
-        ref = T_camera_model[:3, :3] @ self.model.reference_point + T_camera_model[:3, 3]
+        R = T_camera_model[:3, :3]
+        ref = R @ self.model.reference_point + T_camera_model[:3, 3]
         if not 0.9 * pr.distance_m[0] <= ref[2] <= 1.1 * pr.distance_m[1]:
             return False
         # The direction to the camera in the reference orientation's axes gives longitude and latitude.
         R_ref = matrix_from_rpy(*np.radians(pr.reference_rpy_deg))
-        c = R_ref @ T_camera_model[:3, :3].T @ (-ref / np.linalg.norm(ref))
-        lat = np.degrees(-np.arcsin(np.clip(c[1], -1, 1)))
-        lon = np.degrees(np.arctan2(c[0], -c[2]))
+        ray = ref / np.linalg.norm(ref)
+        c = R_ref @ R.T @ -ray
+        lat = -np.arcsin(np.clip(c[1], -1, 1))
+        lon = np.arctan2(c[0], -c[2])
         margin = pr.view_step_deg
-        return bool(pr.longitude_deg[0] - margin <= lon <= pr.longitude_deg[1] + margin
-                    and pr.latitude_deg[0] - margin <= lat <= pr.latitude_deg[1] + margin)
+        if not (pr.longitude_deg[0] - margin <= np.degrees(lon) <= pr.longitude_deg[1] + margin
+                and pr.latitude_deg[0] - margin <= np.degrees(lat) <= pr.latitude_deg[1] + margin):
+            return False
+        if pr.roll_deg[1] - pr.roll_deg[0] >= 360 - 2 * margin:
+            return True
+        # What is left of the rotation once the ray and the view are taken out is the roll (see _pose).
+        M = _ray_rotation(ray).T @ R @ R_ref.T @ (rotvec_to_matrix([lat, 0, 0]) @ rotvec_to_matrix([0, lon, 0])).T
+        roll = np.degrees(np.arctan2(M[1, 0], M[0, 0]))
+        centre = 0.5 * (pr.roll_deg[0] + pr.roll_deg[1])
+        offset = (roll - centre + 180) % 360 - 180
+        return bool(abs(offset) <= 0.5 * (pr.roll_deg[1] - pr.roll_deg[0]) + margin)
 
     def _pose(self, pixel, view_index, roll, distance) -> np.ndarray:
         ideal = self.camera.undistort_pixels(pixel[None])[0]
         ray = np.array([(ideal[0] - self.camera.cx) / self.camera.fx, (ideal[1] - self.camera.cy) / self.camera.fy, 1])
-        axis = np.cross([0.0, 0.0, 1.0], ray)
-        angle = np.arctan2(np.linalg.norm(axis), ray[2])
-        R_ray = rotvec_to_matrix(axis / max(np.linalg.norm(axis), 1e-12) * angle)
-        R = R_ray @ rotvec_to_matrix([0, 0, roll]) @ self.shape.views[view_index].R_camera_model
+        R = (_ray_rotation(ray / np.linalg.norm(ray)) @ rotvec_to_matrix([0, 0, roll])
+             @ self.shape.views[view_index].R_camera_model)
         return make_transform(R, ray * distance - R @ self.model.reference_point)
 
     def detect(self, pyramid: list) -> RefineResult | None:
         """The best refined candidate whose full-resolution score reaches min_score, or None."""
-        # Coarse scores saturate near the object; a quick refinement of each candidate ranks them. The rank is
-        # the number of matched edge samples, not their fraction: a box face taken for a whole box seen head-on
-        # matches all of its few edges, the true pose more of them.
-        quick = []
-        for candidate in self.candidates(pyramid):
-            result = refine_pose(self.model, self.camera, pyramid, candidate.T_camera_model,
-                                 schedule=self.effort.quick_schedule, iterations=6, max_samples=200)
-            if result is not None and self._in_range(result.T_camera_model):
-                quick.append(result)
-        quick.sort(key=lambda r: -r.score * r.n_samples)
+        return self.search(pyramid).step(pyramid)
+
+    def search(self, pyramid: list) -> 'Search':
+        """A detection on this image's candidates that can go on over the next images (``Search.step``)."""
+        return Search(self, self.candidates(pyramid))
+
+    def _quick(self, pyramid, T_camera_model: np.ndarray) -> RefineResult | None:
+        result = refine_pose(self.model, self.camera, pyramid, T_camera_model, schedule=self.effort.quick_schedule,
+                             iterations=6, max_samples=200)
+        return result if result is not None and self.in_range(result.T_camera_model) else None
+
+    def _final(self, pyramid, start: RefineResult, tilts: bool) -> RefineResult | None:
+        """Full-resolution refinement of a quick result; with ``tilts``, from the best (by support) of it and
+        its tilts.
+
+        The quick passes leave out-of-plane rotation errors of 10-30 degrees (two views a coarse step
+        apart look alike to the templates), which the full-resolution passes, a few pixels wide, cannot
+        undo: the start is tilted by +-TILT_DEG about the camera's x and y axes through the reference
+        point, each tilt aligned at level 1, and the best goes on.
+        """
+        starts = [start]
+        ref = start.T_camera_model[:3, :3] @ self.model.reference_point + start.T_camera_model[:3, 3]
+        axes = np.radians(TILT_DEG) * np.array([[1.0, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0]])
+        for axis in axes if tilts else ():
+            R = rotvec_to_matrix(axis) @ start.T_camera_model[:3, :3]
+            T = make_transform(R, ref - R @ self.model.reference_point)
+            tilted = refine_pose(self.model, self.camera, pyramid, T, schedule=TILT_SCHEDULE, iterations=6,
+                                 max_samples=200)
+            if tilted is not None:
+                starts.append(tilted)
+        best = max(starts, key=lambda r: r.support)
+        result = refine_pose(self.model, self.camera, pyramid, best.T_camera_model, schedule=FINAL_SCHEDULE,
+                             iterations=FINAL_ITERATIONS)
+        return result if result is not None and self.in_range(result.T_camera_model) else None
+
+
+def _ray_rotation(ray: np.ndarray) -> np.ndarray:
+    """The rotation turning the optical axis onto the unit ``ray`` about their common normal."""
+    axis = np.cross([0.0, 0.0, 1.0], ray)
+    angle = np.arctan2(np.linalg.norm(axis), ray[2])
+    return rotvec_to_matrix(axis / max(np.linalg.norm(axis), 1e-12) * angle)
+
+
+class Search:
+    """A detection's candidates, refined a batch at a time, each batch on the image of its own step.
+
+    Coarse scores saturate near the object; a quick refinement of each candidate ranks them. The rank is
+    the support (matched edge samples weighted by their closeness), not the fraction matched: a box face
+    taken for a whole box seen head-on matches all of its few edges, the true pose more of them, and a
+    wrong pose's matches on texture lie anywhere within the score's distance, a true pose's on its edges.
+    A tracker that gives each frame a few candidates (``step(pyramid, budget)``) spreads one detection's
+    cost over frames; the candidates of a slowly moving camera stay within the quick refinement's reach.
+    """
+
+    def __init__(self, detector: Detector, candidates: list):
+        self.detector = detector
+        self.pending = list(candidates)
+
+    @property
+    def done(self) -> bool:
+        return not self.pending
+
+    def step(self, pyramid, budget: int | None = None) -> RefineResult | None:
+        """Refine the next ``budget`` candidates (all when None) on this image; the best whose
+        full-resolution score reaches the detector's min_score, or None."""
+        n = len(self.pending) if budget is None else max(1, int(budget))
+        batch, self.pending = self.pending[:n], self.pending[n:]
+        detector = self.detector
+        quick = [r for r in (detector._quick(pyramid, c.T_camera_model) for c in batch) if r is not None]
+        quick.sort(key=lambda r: -r.support)
         best = None
-        for start in quick[:self.effort.final_candidates]:
-            result = refine_pose(self.model, self.camera, pyramid, start.T_camera_model,
-                                 schedule=FINAL_SCHEDULE, iterations=FINAL_ITERATIONS)
-            if result is not None and self._in_range(result.T_camera_model) and (
-                    best is None or result.score * result.n_samples > best.score * best.n_samples):
+        # Only the best gets the tilts: the others are there for a best that is a wrong place altogether.
+        for k, start in enumerate(quick[:detector.effort.final_candidates]):
+            result = detector._final(pyramid, start, tilts=k == 0)
+            if result is not None and (best is None or result.support > best.support):
                 best = result
-        return best if best is not None and best.score >= self.min_score else None
+        return best if best is not None and best.score >= detector.min_score else None
