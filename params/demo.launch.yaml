@@ -30,10 +30,16 @@ nodes:
       latitude_deg: [-35.0, 35.0]
       roll_deg: [-30.0, 30.0]
       distance_m: [0.45, 1.8]
-      # The tool is re-detected near the camera (0.75-0.8 m) after the outage: the thorough search finds it
-      # there, the fast one does not. One attempt in 30 frames (2 s) keeps such frames under 5 % of the stream.
-      detect_effort: thorough
-      detect_every_n_frames: 30
+      # Detection on every untracked frame, 3 of a search's candidates each (~0.06 s CPU; the frame a search
+      # begins on also pays its template stages, ~0.15 s), the next frame going on with the rest: the small
+      # tool, next to a marker map that outscores it at every template stage, is found from 1.8 m and again
+      # after the outage without stalling a frame for a whole search. detect_min_score 0.75: of the
+      # detections refined on the demo's frames, 4 % of the true ones score less, 1.5 % of the wrong ones
+      # and 3 of 28 during the outage as much; the next frame's refinement must confirm (none did).
+      detect_effort: fast
+      detect_every_n_frames: 1
+      detect_budget: 3
+      detect_min_score: 0.75
       image_transport: compressed
   - executable: imu_ekf
     param_files: [imu_ekf.yaml]

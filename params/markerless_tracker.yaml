@@ -8,6 +8,7 @@ markerless_tracker:
     min_score: 0.5
     detect_min_score: 0.75
     detect_every_n_frames: 20
+    detect_budget: 0
     detect_effort: fast
     longitude_deg: [-30.0, 30.0]
     latitude_deg: [-30.0, 30.0]

@@ -115,3 +115,72 @@ def test_detection_budget_and_confirmation(mesh_path, name, frames, states, atte
             assert np.linalg.norm(state.reference_point_camera - T[:3, 3]) < 0.005
     assert got == states
     assert tracker.detection_attempts == attempts
+
+
+def test_a_symmetric_twin_out_of_the_range_is_dropped(tmp_path):
+    """A square-based block a quarter turn round looks the same: a detection tracked into that twin (the
+    turn about its axis is what its edges pin least) is dropped, and the detection, over a roll range of
+    +-20 deg, brings back the pose it was set to find. A twin given by init_pose is tracked as given."""
+    from ar_tracking.geometry.transforms import rotation_angle_deg, rotvec_to_matrix
+    from ar_tracking.markerless.detect import Detector, PoseRange, train
+    from ar_tracking.markerless.refine import edge_pyramid
+
+    size = (0.12, 0.12, 0.06)
+    trimesh.Trimesh(*box_mesh(size)).export(tmp_path / 'block.stl')
+    model = load_object_model(tmp_path / 'block.stl', units='m')
+    rpy = (200.0, 15.0, 10.0)
+    T = make_transform(matrix_from_rpy(*np.radians(rpy)), [0.02, -0.01, 1.0])
+    twin = make_transform(T[:3, :3] @ rotvec_to_matrix([0, 0, np.pi / 2]), T[:3, 3])
+    frame = edge_pyramid(render_frame(CAMERA, [SceneObject(*box_mesh(size), T)], textured_background(CAMERA)))
+    pose_range = PoseRange(longitude_deg=(-10, 10), latitude_deg=(-10, 10), roll_deg=(-20, 20), distance_m=(0.9, 1.1),
+                           reference_rpy_deg=rpy, view_step_deg=10.0)
+    detector = Detector(model, CAMERA, train(model, CAMERA, pose_range, progress=False), min_score=0.75)
+    assert detector.in_range(T) and not detector.in_range(twin)
+    tracker = ObjectTracker(model, CAMERA, detector, confirm_frames=0)
+    tracker.init_pose(twin)
+    assert rotation_angle_deg(tracker.update(frame).T_camera_model[:3, :3].T @ twin[:3, :3]) < 2.0
+    tracker = ObjectTracker(model, CAMERA, detector, confirm_frames=0)
+    assert tracker.update(edge_pyramid(textured_background(CAMERA).astype(np.uint8))).state == 'searching'
+    tracker.T_camera_model = twin       # as if the detection of the last frame had drifted into the twin
+    state = tracker.update(frame)
+    assert state.state == 'tracking'
+    assert rotation_angle_deg(state.T_camera_model[:3, :3].T @ T[:3, :3]) < 2.0
+    assert np.linalg.norm(state.T_camera_model[:3, 3] - T[:3, 3]) < 0.005
+
+
+def test_a_detection_spread_over_frames(mesh_path):
+    """A search refines ``budget`` candidates per step, each step on its own image, until none is left;
+    a tracker with a budget goes on with the same search frame after frame (the one begun on the frame
+    that lost the object too: the object is found again once a search begins on a frame showing it), and
+    while it confirms a detection after a loss the object is 'lost', without a pose."""
+    from ar_tracking.markerless.detect import Detector, PoseRange, train
+    from ar_tracking.markerless.refine import edge_pyramid
+
+    model = load_object_model(mesh_path, units='m')
+    T = make_transform(matrix_from_rpy(0.5, 0.5, 0.2), [0.02, 0.01, 1.0])
+    background = textured_background(CAMERA)
+    seen = edge_pyramid(render_frame(CAMERA, [SceneObject(*box_mesh(SIZE), T)], background))
+    empty = edge_pyramid(background.astype(np.uint8))
+    pose_range = PoseRange(longitude_deg=(-10, 10), latitude_deg=(-10, 10), distance_m=(0.9, 1.1),
+                           reference_rpy_deg=tuple(np.degrees([0.5, 0.5, 0.2])), view_step_deg=10.0)
+    detector = Detector(model, CAMERA, train(model, CAMERA, pose_range, progress=False), min_score=0.75)
+    search = detector.search(seen)
+    n = len(search.pending)
+    found = []
+    for step in range(n):
+        assert not search.done
+        result = search.step(seen, 1)
+        assert len(search.pending) == n - step - 1
+        if result is not None:
+            found.append(np.linalg.norm(result.T_camera_model[:3, 3] - T[:3, 3]))
+    assert search.done and found and min(found) < 0.005
+    tracker = ObjectTracker(model, CAMERA, detector, detect_budget=2)
+    states = [tracker.update(p) for p in [seen] * 4 + [empty] + [seen] * 8]
+    for state in states:
+        assert (state.T_camera_model is not None) == (state.state == 'tracking')
+    names = [s.state for s in states]
+    first = names.index('tracking')
+    assert names[:first] == ['searching'] * first and tracker.detection_attempts >= first
+    assert names[4] == 'lost' and names[-1] == 'tracking'
+    back = names.index('tracking', 5)
+    assert names[5:back] == ['lost'] * (back - 5) and back >= 6 and all(n == 'tracking' for n in names[back:])

@@ -34,7 +34,10 @@ class ObjectTracker:
     A detection costs hundreds of milliseconds, a refinement tens: while the object is not
     tracked, detection runs on one frame in ``detect_every_n_frames`` (the first untracked
     frame included) and the frames between report 'searching' or 'lost' at once, so a live
-    stream is not stalled frame after frame.
+    stream is not stalled frame after frame. With ``detect_budget``, an attempt refines only
+    that many of a detection's candidates, on its own frame, and the next attempt goes on with
+    the rest (``detect.Search``): a new search, on the frame it starts, only once the last one
+    is used up.
 
     A detection's score is the best of many refined candidates, so a wrong pose can reach it
     by chance; the refinements of the next ``confirm_frames`` frames, each on its own image,
@@ -43,15 +46,20 @@ class ObjectTracker:
 
     def __init__(self, model: ObjectModel, camera: CameraModel, detector: Detector | None = None,
                  min_score: float = 0.5, search_range_px: int = 6, detect_every_n_frames: int = 1,
-                 confirm_frames: int = 1):
-        if detect_every_n_frames < 1 or confirm_frames < 0:
-            raise ModelError(f'{model.path}: detect_every_n_frames must be at least 1 and confirm_frames at '
-                             f'least 0, got {detect_every_n_frames} and {confirm_frames}')
+                 confirm_frames: int = 1, detect_budget: int | None = None):
+        if detect_every_n_frames < 1 or confirm_frames < 0 or (detect_budget is not None and detect_budget < 1):
+            raise ModelError(f'{model.path}: detect_every_n_frames and detect_budget must be at least 1 and '
+                             f'confirm_frames at least 0, got {detect_every_n_frames}, {detect_budget} and '
+                             f'{confirm_frames}')
         self.model, self.camera, self.detector = model, camera, detector
         self.min_score = min_score
         self.search_range_px = search_range_px
         self.detect_every_n_frames = int(detect_every_n_frames)
         self.confirm_frames = int(confirm_frames)
+        self.detect_budget = detect_budget
+        self._search = None
+        # Whether the pose tracked came from the detector, whose range it must then stay in.
+        self._in_range_only = False
         self.T_camera_model: np.ndarray | None = None
         self.state = 'searching'
         self.detection_attempts = 0
@@ -61,6 +69,7 @@ class ObjectTracker:
     def init_pose(self, T_camera_model: np.ndarray) -> None:
         self.T_camera_model = np.asarray(T_camera_model, float)
         self._to_confirm = 0
+        self._in_range_only = False
 
     def update(self, pyramid: EdgePyramid) -> ObjectState:
         result = None
@@ -69,26 +78,37 @@ class ObjectTracker:
             first = (0, self.search_range_px) if self.search_range_px <= 6 else (1, -(-self.search_range_px // 2))
             result = refine_pose(self.model, self.camera, pyramid, self.T_camera_model, schedule=(first, (0, 3)))
             threshold = self.detector.min_score if self._to_confirm else self.min_score
-            if result is None or result.score < threshold:
+            # A detected pose that drifts out of the detector's range is one the object is known not to have
+            # (the turn of a symmetric part that the edges barely pin): it is dropped and searched for again.
+            # A pose given by init_pose is the caller's to vouch for.
+            if result is None or result.score < threshold or (
+                    self._in_range_only and not self.detector.in_range(result.T_camera_model)):
                 result, self._to_confirm = None, 0
             elif self._to_confirm:
                 self._to_confirm -= 1
         if result is None and self.detector is not None:
             if self._untracked_frames % self.detect_every_n_frames == 0:
                 self.detection_attempts += 1
-                result = self.detector.detect(pyramid)
+                if self._search is None or self._search.done:
+                    self._search = self.detector.search(pyramid)
+                result = self._search.step(pyramid, self.detect_budget)
                 self._to_confirm = self.confirm_frames if result is not None else 0
+                self._in_range_only = True
             self._untracked_frames += 1
+        # 'searching' until a first match; once tracked, a frame without a match, or with a detection not
+        # confirmed yet, is 'lost'.
+        unconfirmed = 'searching' if self.state == 'searching' and self.detector is not None else 'lost'
         if result is None:
-            # 'searching' until a first match; once tracked, a frame without a match is 'lost'.
-            self.state = 'searching' if self.state == 'searching' and self.detector is not None else 'lost'
+            self.state = unconfirmed
             self.T_camera_model = None
             return ObjectState(self.model.name, self.state)
         self.T_camera_model = result.T_camera_model
         if self._to_confirm:
+            self.state = unconfirmed
             return ObjectState(self.model.name, self.state)
         self.state = 'tracking'
         self._untracked_frames = 0
+        self._search = None
         ref = result.T_camera_model[:3, :3] @ self.model.reference_point + result.T_camera_model[:3, 3]
         return ObjectState(self.model.name, 'tracking', result.score, result.T_camera_model.copy(), ref,
                            covariance_at_point(result.covariance, ref))

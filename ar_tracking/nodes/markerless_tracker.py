@@ -55,11 +55,14 @@ class MarkerlessTrackerNode(DiagnosedNode):
                                         'believed (stricter than min_score: no prior backs it)', low=0.0,
                                         high=1.0, read_only=True)
         self.detect_effort = declare(self, 'detect_effort', 'fast', 'Detection effort: fast (0.3 s over the '
-                                     'default range) or thorough (2-3x slower, finds more near the camera)',
+                                     'default range) or thorough (about twice the candidates, checked more finely)',
                                      read_only=True)
         self.detect_every = declare(self, 'detect_every_n_frames', 20, 'While an object is not tracked, run '
                                     'detection on one frame in this many (the others report at once)', low=1,
                                     high=1000, read_only=True)
+        self.detect_budget = declare(self, 'detect_budget', 0, 'Candidates a detection attempt refines; the next '
+                                     'attempt goes on with the rest (0: all at once)', low=0, high=1000,
+                                     read_only=True) or None
         self.pose_range = PoseRange(
             longitude_deg=tuple(declare(self, 'longitude_deg', [-30.0, 30.0], 'Detection: longitude range, deg',
                                         read_only=True)),
@@ -123,7 +126,8 @@ class MarkerlessTrackerNode(DiagnosedNode):
             trackers = [ObjectTracker(m, camera, Detector(m, camera, train(m, camera, self.pose_range, self.cache_dir,
                                                                              progress=False), self.detect_min_score,
                                                                 effort=self.detect_effort),
-                                      self.min_score, detect_every_n_frames=self.detect_every) for m in self.models]
+                                      self.min_score, detect_every_n_frames=self.detect_every,
+                                      detect_budget=self.detect_budget) for m in self.models]
             self.tracker = MultiTracker(trackers)
         except ArTrackingError as exc:
             self.reject('configuration', exc)
