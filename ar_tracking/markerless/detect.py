@@ -106,8 +106,9 @@ class SearchEffort:
     final_candidates: int
 
 
-# 'fast' meets 0.3 s over +-30 deg / full roll / 0.8-2.5 m (bench/bench_markerless.py); 'thorough', about
-# twice as slow, keeps twice the matches at every stage, which the demo's small tool next to a marker map needs.
+# 'fast' is sized for the 0.3 s target over +-30 deg / full roll / 0.8-2.5 m (bench/bench_markerless.py: the
+# box within it, the tool at its margin); 'thorough', about twice as slow, keeps twice the matches at every
+# stage, for scenes where clutter outscores the object at the template stages.
 EFFORTS = {
     'fast': SearchEffort(3, 150, 2, 20, 8, 8, 2, ((2, 6, 4), (1, 4, 4), (1, 3)), 2),
     'thorough': SearchEffort(2, 300, 3, 40, 24, 12, 4, ((2, 6, 4), (1, 4, 4), (1, 4), (1, 3)), 3),
