@@ -70,3 +70,24 @@ def test_nothing_is_drawn_for_a_model_behind_the_camera():
     v, f = _cube()
     graph = build_edge_graph(v, f)
     assert visible_edges(graph, CAMERA, make_transform(np.eye(3), [0, 0, -1.0])) == []
+
+
+@pytest.mark.parametrize('radius_m, distance_m', [(0.02, 0.85), (0.05, 0.5), (0.1, 0.6)])
+def test_the_outline_of_a_lone_cylinder_is_all_visible(radius_m, distance_m):
+    """Nothing can hide the outline of a convex solid: every silhouette sample is solid. At the
+    outline a curved surface's next pixel is nearer than the edge by more than the depth
+    tolerance, which a test against the surface around the sample took for an occluder."""
+    import trimesh
+    body = trimesh.creation.cylinder(radius=radius_m, height=4 * radius_m, sections=64)
+    graph = build_edge_graph(body.vertices, body.faces)
+    T_camera_model = _look_at(np.array([distance_m, 0.0, 0.3 * distance_m]))
+    R, t = T_camera_model[:3, :3], T_camera_model[:3, 3]
+    front = graph.face_offsets + graph.face_normals @ (R.T @ t) < 0
+    f0, f1 = graph.edge_faces[:, 0], graph.edge_faces[:, 1]
+    barrel_outline = (f1 >= 0) & (front[f0] != front[np.maximum(f1, 0)]) & ~graph.crease
+    drawn = graph.crease | barrel_outline                  # the order visible_edges lists them in
+    outline = set(np.flatnonzero(barrel_outline[drawn]))
+    assert len(outline) >= 2                                # the two sides of the barrel
+    for k, (_, visible) in enumerate(visible_edges(graph, CAMERA, T_camera_model)):
+        if k in outline:
+            assert visible.all(), f'outline edge {k}: {np.count_nonzero(~visible)} of {visible.size} samples hidden'

@@ -19,6 +19,8 @@ from ar_tracking.render.raster import pixel_boxes, rasterize
 # A sample hidden by less than this (relative depth) is on the surface it belongs to.
 DEPTH_TOLERANCE = 0.01
 SAMPLE_PX = 2.0
+# How far outside the outline a silhouette sample is probed: past the pixel its own edge rounds to.
+OUTLINE_PROBE_PX = 1.5
 
 
 @dataclass
@@ -73,28 +75,44 @@ def sample_edges(graph: EdgeGraph, camera: CameraModel, T_camera_model: np.ndarr
     front = graph.face_offsets + graph.face_normals @ (R.T @ t) < 0
     f0, f1 = graph.edge_faces[:, 0], graph.edge_faces[:, 1]
     silhouette = (f1 >= 0) & (front[f0] != front[np.maximum(f1, 0)])
-    edges = graph.edges[graph.crease | silhouette]
+    drawn = graph.crease | silhouette
+    edges = graph.edges[drawn]
     if len(edges) == 0:
         return None
     a, b = edges[:, 0], edges[:, 1]
+    # A silhouette edge is probed just outside the outline, away from its front face: there only
+    # another part can cover it. At the outline itself a curved surface turns away from the view
+    # so steeply that its own next pixel is nearer by more than any depth tolerance.
+    outward = np.zeros((len(edges), 2))
+    on_outline = silhouette[drawn]
+    if on_outline.any():
+        facing = np.where(front[f0], f0, f1)[drawn][on_outline]
+        direction = ideal[b[on_outline]] - ideal[a[on_outline]]
+        normal = np.stack([-direction[:, 1], direction[:, 0]], axis=1)
+        normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-9)
+        inward = ideal[graph.faces[facing]].mean(axis=1) - ideal[a[on_outline]]
+        outward[on_outline] = normal * np.where(np.einsum('ij,ij->i', normal, inward) > 0, -1.0, 1.0)[:, None]
     counts = np.clip(np.linalg.norm(ideal[a] - ideal[b], axis=1) / SAMPLE_PX, 2, 400).astype(int)
     owner = np.repeat(np.arange(len(edges)), counts)
     starts = np.cumsum(counts) - counts
     s = ((np.arange(owner.size) - starts[owner]) / (counts[owner] - 1))[:, None]
     pts = v_cam[a[owner]] * (1 - s) + v_cam[b[owner]] * s
     uv_ideal = (pts[:, :2] / pts[:, 2:3]) * focal + centre
-    col, row = np.round(uv_ideal[:, 0]).astype(int), np.round(uv_ideal[:, 1]).astype(int)
+    probe = uv_ideal + OUTLINE_PROBE_PX * outward[owner]
+    col, row = np.round(probe[:, 0]).astype(int), np.round(probe[:, 1]).astype(int)
     inside = (col >= 0) & (col < camera.width) & (row >= 0) & (row < camera.height)
     visible = np.ones(len(pts), bool)
     if inside.any():
         # A closed surface is seen only through its front faces: half the triangles to draw.
         faces = graph.faces[front] if graph.closed else graph.faces
-        visible[inside] = _in_front(ideal, v_cam[:, 2], faces, col[inside], row[inside], pts[inside, 2])
+        visible[inside] = _in_front(ideal, v_cam[:, 2], faces, col[inside], row[inside], pts[inside, 2],
+                                    ~on_outline[owner[inside]])
     return camera.project(pts), visible, owner
 
 
-def _in_front(ideal, z, faces, col, row, sample_z) -> np.ndarray:
-    """Whether each sample (pixel col, row; depth sample_z) is not behind the mesh.
+def _in_front(ideal, z, faces, col, row, sample_z, near_own_faces) -> np.ndarray:
+    """Whether each sample (pixel col, row; depth sample_z) is not behind the mesh; where
+    ``near_own_faces``, against the nearest surface of its pixel's neighbourhood.
 
     Only the pixels the samples need are rasterised: a z-buffer of the samples' box, from the
     triangles whose pixel box holds a sample or its neighbour (an integral image of the
@@ -117,7 +135,8 @@ def _in_front(ideal, z, faces, col, row, sample_z) -> np.ndarray:
     depth, _ = rasterize(uv, z, faces, width, height, face_mask=covered)
     # An edge lies on the border of its own faces: compare with the nearest surface around it.
     nearest = cv2.erode(depth, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_REPLICATE)
-    return sample_z <= nearest[row - r0, col - c0] * (1 + DEPTH_TOLERANCE) + 1e-4
+    surface = np.where(near_own_faces, nearest[row - r0, col - c0], depth[row - r0, col - c0])
+    return sample_z <= surface * (1 + DEPTH_TOLERANCE) + 1e-4
 
 
 def visible_edges(graph: EdgeGraph, camera: CameraModel, T_camera_model: np.ndarray):
