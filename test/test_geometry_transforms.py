@@ -44,3 +44,20 @@ def test_degenerate_quaternion_is_an_error():
 @pytest.mark.parametrize('rotvec', [[0, 0, 0], [1e-10, -2e-10, 3e-10], [1e-5, 2e-5, -1e-5], [0, 0, np.pi]])
 def test_rotvec_near_zero_and_at_pi(rotvec):
     np.testing.assert_allclose(rotvec_to_matrix(rotvec), Rotation.from_rotvec(rotvec).as_matrix(), atol=1e-14)
+
+
+def test_batched_and_quaternion_rotation_helpers_agree_with_the_single_forms():
+    from ar_tracking.geometry.transforms import (
+        matrix_to_quat_xyzw, quat_angle_rad, quat_slerp, rotvec_to_matrix, rotvec_to_quat_xyzw, rotvecs_to_matrices,
+    )
+    rng = np.random.default_rng(3)
+    rotvecs = np.vstack([np.zeros(3), rng.normal(size=(20, 3))])
+    batched = rotvecs_to_matrices(rotvecs)
+    for r, R in zip(rotvecs, batched):
+        assert np.allclose(R, rotvec_to_matrix(r), atol=1e-12)
+        q = np.array(rotvec_to_quat_xyzw(r))
+        assert np.allclose(q * np.sign(q[3]), matrix_to_quat_xyzw(R), atol=1e-12)
+    a, b = rotvec_to_quat_xyzw([0.0, 0.0, 0.2]), rotvec_to_quat_xyzw([0.0, 0.0, 1.0])
+    assert np.isclose(quat_angle_rad(a, b), 0.8)
+    assert np.allclose(quat_slerp(a, b, 0.25), rotvec_to_quat_xyzw([0.0, 0.0, 0.4]))
+    assert np.allclose(quat_slerp(a, tuple(-v for v in b), 1.0), b)      # the shorter way round

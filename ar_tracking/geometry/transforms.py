@@ -129,3 +129,47 @@ def rpy_from_matrix(R: np.ndarray) -> np.ndarray:
     roll = np.arctan2(R[2, 1], R[2, 2])
     yaw = np.arctan2(R[1, 0], R[0, 0])
     return np.array([roll, pitch, yaw])
+
+
+# The skew matrices [v]x of a batch of vectors (M, 3) are (v @ _SKEW).reshape(M, 3, 3).
+_SKEW = np.array([[0, 0, 0, 0, 0, -1, 0, 1, 0], [0, 0, 1, 0, 0, 0, -1, 0, 0], [0, -1, 0, 1, 0, 0, 0, 0, 0]], float)
+
+
+def rotvecs_to_matrices(rotvecs: np.ndarray) -> np.ndarray:
+    """(M, 3) rotation vectors -> (M, 3, 3) rotation matrices, through unit quaternions
+    (half-angle terms: exact down to a zero rotation)."""
+    theta = np.sqrt(np.einsum('mi,mi->m', rotvecs, rotvecs))
+    half = 0.5 * theta
+    # The floor keeps 0 / 0 out: a zero rotation vector has its limit there.
+    V = (((np.sin(half) / np.maximum(theta, 1e-300))[:, None] * rotvecs) @ _SKEW).reshape(-1, 3, 3)
+    return np.eye(3) + 2.0 * (np.cos(half)[:, None, None] * V + V @ V)
+
+
+def rotvec_to_quat_xyzw(rotvec) -> tuple:
+    """A rotation vector (3 floats) -> unit quaternion (x, y, z, w) of Python floats."""
+    x, y, z = rotvec
+    theta = math.sqrt(x * x + y * y + z * z)
+    k = math.sin(0.5 * theta) / theta if theta > 0.0 else 0.5
+    return k * x, k * y, k * z, math.cos(0.5 * theta)
+
+
+def quat_angle_rad(a: tuple, b: tuple) -> float:
+    """Angle (rad) between the rotations of two unit quaternions: 2 acos |a . b|."""
+    return 2.0 * math.acos(min(abs(a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3]), 1.0))
+
+
+def quat_slerp(a: tuple, b: tuple, fraction: float) -> tuple:
+    """The rotation ``fraction`` of the way from a to b along the shorter geodesic, i.e.
+    a exp(fraction log(a^-1 b))."""
+    (ax, ay, az, aw), (bx, by, bz, bw) = a, b
+    dot = ax * bx + ay * by + az * bz + aw * bw
+    if dot < 0.0:
+        bx, by, bz, bw, dot = -bx, -by, -bz, -bw, -dot
+    angle = math.acos(min(dot, 1.0))
+    if angle < 1e-6:
+        w_a, w_b = 1.0 - fraction, fraction
+    else:
+        w_a, w_b = math.sin((1.0 - fraction) * angle) / math.sin(angle), math.sin(fraction * angle) / math.sin(angle)
+    x, y, z, w = w_a * ax + w_b * bx, w_a * ay + w_b * by, w_a * az + w_b * bz, w_a * aw + w_b * bw
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    return x / norm, y / norm, z / norm, w / norm

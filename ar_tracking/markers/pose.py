@@ -21,7 +21,9 @@ import cv2
 import numpy as np
 
 from ar_tracking.camera.model import CameraModel
-from ar_tracking.geometry.transforms import make_transform
+from ar_tracking.geometry.transforms import (
+    make_transform, quat_angle_rad, quat_slerp, rotvec_to_quat_xyzw, rotvecs_to_matrices,
+)
 
 
 def square_corners(size_m: float) -> np.ndarray:
@@ -75,31 +77,10 @@ def project(T_camera_target: np.ndarray, points: np.ndarray, K: np.ndarray) -> n
     return project_camera_points(points_camera, K)
 
 
-# The skew matrices [v]x of a batch of vectors (M, 3) are (v @ _SKEW).reshape(M, 3, 3).
-_SKEW = np.array([[0, 0, 0, 0, 0, -1, 0, 1, 0], [0, 0, 1, 0, 0, 0, -1, 0, 0], [0, -1, 0, 1, 0, 0, 0, 0, 0]], float)
-_EYE3, _EYE6 = np.eye(3), np.eye(6)
-# Keeps 0 / 0 out of the batched rotation map: a zero rotation vector has its limit there.
-_TINY = 1e-300
+_EYE6 = np.eye(6)
 # From this many poses the array forms (~150 us a Gauss-Newton step for any count up to twenty
 # on this machine: numpy's cost per call does not grow with M) beat OpenCV pose by pose.
 VECTORISED_FROM_POSES = 5
-
-
-def exp_so3(rotvecs: np.ndarray) -> np.ndarray:
-    """(M, 3) rotation vectors -> (M, 3, 3) rotation matrices, through unit quaternions
-    (half-angle terms: exact down to a zero rotation)."""
-    theta = np.sqrt(np.einsum('mi,mi->m', rotvecs, rotvecs))
-    half = 0.5 * theta
-    V = (((np.sin(half) / np.maximum(theta, _TINY))[:, None] * rotvecs) @ _SKEW).reshape(-1, 3, 3)
-    return _EYE3 + 2.0 * (np.cos(half)[:, None, None] * V + V @ V)
-
-
-def rotvec_to_quat(rotvec) -> tuple:
-    """A rotation vector (3 floats) -> unit quaternion (x, y, z, w) of Python floats."""
-    x, y, z = rotvec
-    theta = math.sqrt(x * x + y * y + z * z)
-    k = math.sin(0.5 * theta) / theta if theta > 0.0 else 0.5
-    return k * x, k * y, k * z, math.cos(0.5 * theta)
 
 
 def _rvec_to_left_perturbation(rotvec) -> np.ndarray:
@@ -171,7 +152,7 @@ def refine_poses(rvecs: np.ndarray, tvecs: np.ndarray, points: np.ndarray, pixel
     """
     m = len(points)
     if m >= VECTORISED_FROM_POSES:
-        R, t, residuals, J, cost = _refine_batch(exp_so3(np.asarray(rvecs, float)), np.array(tvecs, dtype=float),
+        R, t, residuals, J, cost = _refine_batch(rotvecs_to_matrices(np.asarray(rvecs, float)), np.array(tvecs, dtype=float),
                                                  np.asarray(points, float), np.asarray(pixels, float), K,
                                                  iterations, tolerance_px)
     else:
@@ -258,7 +239,7 @@ def _refine_batch(R: np.ndarray, t: np.ndarray, points: np.ndarray, pixels: np.n
         active &= np.einsum('mi,mi->m', g[..., 0], delta) > tolerance_px**2 * n
         if not active.any():
             break
-        c_R = exp_so3(-delta[:, 3:]) @ R
+        c_R = rotvecs_to_matrices(-delta[:, 3:]) @ R
         c_t = t - delta[:, :3]
         c_projected, c_J, c_inv_z = _project(c_R, c_t, points, f, c)
         c_residuals = c_projected - pixels
@@ -362,7 +343,7 @@ def lone_marker_poses(points, pixels, K: np.ndarray, branches: list, sigma_px: l
             ambiguous.append(False)
             continue
         scale = len(P) / (2.0 * sigma**2)
-        chosen, a = b.choose([rotvec_to_quat(v[0:3]), rotvec_to_quat(v[3:6])], [scale * v[12] ** 2, scale * v[13] ** 2])
+        chosen, a = b.choose([rotvec_to_quat_xyzw(v[0:3]), rotvec_to_quat_xyzw(v[3:6])], [scale * v[12] ** 2, scale * v[13] ** 2])
         poses.append(v[3 * chosen:3 * chosen + 3] + v[6 + 3 * chosen:9 + 3 * chosen])
         ambiguous.append(a)
     poses = np.array(poses).reshape(-1, 6)
@@ -371,28 +352,6 @@ def lone_marker_poses(points, pixels, K: np.ndarray, branches: list, sigma_px: l
 
 # What stands for IPPE's two solutions where it finds none (degenerate corners).
 _NO_SOLUTIONS = ((np.full((3, 1), np.nan),) * 2, (np.full((3, 1), np.nan),) * 2, np.full((2, 1), np.nan))
-
-
-def _quat_angle(a: tuple, b: tuple) -> float:
-    """Angle (rad) between the rotations of two unit quaternions: 2 acos |a . b|."""
-    return 2.0 * math.acos(min(abs(a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3]), 1.0))
-
-
-def _slerp(a: tuple, b: tuple, fraction: float) -> tuple:
-    """The rotation ``fraction`` of the way from a to b along the shorter geodesic, i.e.
-    a exp(fraction log(a^-1 b))."""
-    (ax, ay, az, aw), (bx, by, bz, bw) = a, b
-    dot = ax * bx + ay * by + az * bz + aw * bw
-    if dot < 0.0:
-        bx, by, bz, bw, dot = -bx, -by, -bz, -bw, -dot
-    angle = math.acos(min(dot, 1.0))
-    if angle < 1e-6:
-        w_a, w_b = 1.0 - fraction, fraction
-    else:
-        w_a, w_b = math.sin((1.0 - fraction) * angle) / math.sin(angle), math.sin(fraction * angle) / math.sin(angle)
-    x, y, z, w = w_a * ax + w_b * bx, w_a * ay + w_b * by, w_a * az + w_b * bz, w_a * aw + w_b * bw
-    norm = math.sqrt(x * x + y * y + z * z + w * w)
-    return x / norm, y / norm, z / norm, w / norm
 
 
 class IppeBranches:
@@ -427,9 +386,9 @@ class IppeBranches:
         (x, y, z, w) and their costs (points * rms^2 / (2 sigma^2)), and whether the evidence
         so far leaves it ambiguous."""
         order = (0, 1)
-        reset = self._tracks is None or _quat_angle(*pair) < self.merge
+        reset = self._tracks is None or quat_angle_rad(*pair) < self.merge
         if not reset:
-            (a00, a01), (a10, a11) = [[_quat_angle(track, q) for q in pair] for track in self._tracks]
+            (a00, a01), (a10, a11) = [[quat_angle_rad(track, q) for q in pair] for track in self._tracks]
             order = (0, 1) if a00 + a11 <= a01 + a10 else (1, 0)
             # A jump no motion between two frames explains: the past says nothing about this pose.
             reset = min(max(a00, a11), max(a01, a10)) > self.max_jump
@@ -438,8 +397,8 @@ class IppeBranches:
             self._tracks = (pair[order[0]], pair[order[1]])
         else:
             # Smoothed on SO(3): one frame's rotation of a small marker is too noisy to pair by.
-            self._tracks = (_slerp(self._tracks[0], pair[order[0]], self.smoothing),
-                            _slerp(self._tracks[1], pair[order[1]], self.smoothing))
+            self._tracks = (quat_slerp(self._tracks[0], pair[order[0]], self.smoothing),
+                            quat_slerp(self._tracks[1], pair[order[1]], self.smoothing))
         first, second = self._scores
         self._scores = (self.decay * first + costs[order[0]], self.decay * second + costs[order[1]])
         winner = 0 if self._scores[0] <= self._scores[1] else 1
