@@ -21,3 +21,13 @@ def test_pinhole_unit_plane_is_k_inverse():
     model = CameraModel.from_intrinsics(640, 480, 500.0, 400.0, 300.0, 200.0)
     np.testing.assert_allclose(model.pixels_to_unit_plane([[800.0, 600.0]]), [[1.0, 1.0]])
     assert model.ifov_rad == pytest.approx(1 / 400.0)
+
+
+def test_project_ideal_is_the_projection_with_its_distortion_undone():
+    points = np.array([[0.1, -0.05, 1.0], [-0.3, 0.2, 2.0], [0.0, 0.0, 0.5]])
+    plain = CameraModel.from_intrinsics(640, 480, 600.0, 610.0, 320.5, 240.5)
+    assert np.allclose(plain.project_ideal(points), plain.project(points), atol=1e-9)
+    distorted = CameraModel.from_intrinsics(640, 480, 600.0, 610.0, 320.5, 240.5, D=(-0.2, 0.05, 0.001, -0.001, 0))
+    assert np.allclose(distorted.project_ideal(points), distorted.undistort_pixels(distorted.project(points)),
+                       atol=1e-3)
+    assert not np.allclose(distorted.project_ideal(points), distorted.project(points), atol=0.5)

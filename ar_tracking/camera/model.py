@@ -111,6 +111,12 @@ class CameraModel:
             uv, _ = cv2.projectPoints(pts, zero, zero, self.K, self.D)
         return uv.reshape(-1, 2)
 
+    def project_ideal(self, points_camera: np.ndarray) -> np.ndarray:
+        """Project (N, 3) optical-frame points to (N, 2) ideal (undistorted) pixels of K: the
+        plain pinhole, in numpy, for the z-buffers and edge models that work in the ideal image."""
+        points_camera = np.asarray(points_camera, dtype=np.float64)
+        return points_camera[:, :2] / points_camera[:, 2:3] * [self.fx, self.fy] + [self.cx, self.cy]
+
     def undistort_pixels(self, pixels: np.ndarray) -> np.ndarray:
         """Distorted pixels to ideal (undistorted) pixels of the same K."""
         pts = np.asarray(pixels, dtype=np.float64).reshape(-1, 1, 2)

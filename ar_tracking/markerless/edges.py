@@ -164,7 +164,7 @@ class OcclusionMap:
         An edge point shows where the map is not nearer than the point: on an edge one side is
         the edge's own face or the background, never both sides a nearer surface of the model.
         """
-        uv = points_camera[:, :2] / points_camera[:, 2:3] * [camera.fx, camera.fy] + [camera.cx, camera.cy]
+        uv = camera.project_ideal(points_camera)
         cr = np.rint(uv - self.origin).astype(np.int64)
         h, w = self.farthest.shape
         inside = (cr[:, 0] >= 0) & (cr[:, 0] < w) & (cr[:, 1] >= 0) & (cr[:, 1] < h)
@@ -182,7 +182,7 @@ def self_occlusion_map(model: ObjectModel, camera: CameraModel, T_camera_model: 
 
     P = model.vertices @ T_camera_model[:3, :3].T + T_camera_model[:3, 3]
     ahead = P[:, 2] > _NEAR_M
-    uv = P[ahead, :2] / P[ahead, 2:3] * [camera.fx, camera.fy] + [camera.cx, camera.cy]
+    uv = camera.project_ideal(P[ahead])
     # A model reaching behind the camera projects without bound: its box is cut to twice the image.
     lo = np.floor(np.maximum(uv.min(axis=0), [-camera.width, -camera.height])) - 2 if len(uv) else np.zeros(2)
     hi = np.ceil(np.minimum(uv.max(axis=0), [2 * camera.width, 2 * camera.height])) + 2 if len(uv) else np.ones(2)
@@ -200,7 +200,7 @@ def project(camera: CameraModel, points_camera: np.ndarray) -> np.ndarray:
     """Camera-frame points to distorted pixels; plain pinhole arithmetic when there is no distortion."""
     if np.any(camera.D):
         return camera.project(points_camera)
-    return points_camera[:, :2] / points_camera[:, 2:3] * [camera.fx, camera.fy] + [camera.cx, camera.cy]
+    return camera.project_ideal(points_camera)
 
 
 def _inside(pixels: np.ndarray, camera: CameraModel, margin: float = 2.0) -> np.ndarray:

@@ -161,7 +161,7 @@ def _tukey(residual: np.ndarray, floor: float) -> tuple[np.ndarray, float]:
 def _residuals(camera, T, points_model, targets_ideal, normals_ideal, valid):
     """Signed distance of each projected sample to its nearest edge hypothesis, and the camera-frame points."""
     P = points_model @ T[:3, :3].T + T[:3, 3]
-    uv = P[:, :2] / P[:, 2:3] * [camera.fx, camera.fy] + [camera.cx, camera.cy]
+    uv = camera.project_ideal(P)
     r_all = np.where(valid, np.einsum('ij,imj->im', normals_ideal, uv[:, None, :] - targets_ideal), np.inf)
     return r_all[np.arange(len(P)), np.argmin(np.abs(r_all), axis=1)], P
 

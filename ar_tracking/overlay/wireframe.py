@@ -68,8 +68,7 @@ def sample_edges(graph: EdgeGraph, camera: CameraModel, T_camera_model: np.ndarr
     v_cam = graph.vertices @ R.T + t
     if np.any(v_cam[:, 2] <= 1e-3):
         return None
-    focal, centre = np.array([camera.fx, camera.fy]), np.array([camera.cx, camera.cy])
-    ideal = (v_cam[:, :2] / v_cam[:, 2:3]) * focal + centre
+    ideal = camera.project_ideal(v_cam)
     # Front faces see the camera centre: n_c . (0 - p_c) > 0, with n_c . p_c = n . p + n . R^T t
     # for any point p of the face's plane, so no face needs to be transformed.
     front = graph.face_offsets + graph.face_normals @ (R.T @ t) < 0
@@ -97,7 +96,7 @@ def sample_edges(graph: EdgeGraph, camera: CameraModel, T_camera_model: np.ndarr
     starts = np.cumsum(counts) - counts
     s = ((np.arange(owner.size) - starts[owner]) / (counts[owner] - 1))[:, None]
     pts = v_cam[a[owner]] * (1 - s) + v_cam[b[owner]] * s
-    uv_ideal = (pts[:, :2] / pts[:, 2:3]) * focal + centre
+    uv_ideal = camera.project_ideal(pts)
     probe = uv_ideal + OUTLINE_PROBE_PX * outward[owner]
     col, row = np.round(probe[:, 0]).astype(int), np.round(probe[:, 1]).astype(int)
     inside = (col >= 0) & (col < camera.width) & (row >= 0) & (row < camera.height)
