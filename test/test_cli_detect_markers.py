@@ -9,7 +9,7 @@ from ar_tracking.camera.model import CameraModel, save_camera_yaml
 from ar_tracking.cli.main import main
 from ar_tracking.geometry.transforms import make_transform, matrix_from_rpy
 from ar_tracking.markers.dictionaries import get_dictionary
-from ar_tracking.markers.synthetic import PlacedMarker, SyntheticCamera
+from ar_tracking.render.markers import MarkerRenderer, PlacedMarker
 
 
 @pytest.mark.shared_data
@@ -30,7 +30,7 @@ def test_pose_and_covariance_with_camera(tmp_path, capsys):
     camera = CameraModel.from_intrinsics(640, 480, 600.0, 600.0, 319.5, 239.5, D=(-0.05, 0.01, 0, 0, 0))
     save_camera_yaml(camera, tmp_path / 'cam.yaml')
     T = make_transform(matrix_from_rpy(np.pi + 0.3, 0.1, 0.2), [0.05, 0.02, 0.8])
-    image = SyntheticCamera(camera).render(get_dictionary('DICT_5X5_100'), [PlacedMarker(42, 0.12, T)])
+    image = MarkerRenderer(camera).render(get_dictionary('DICT_5X5_100'), [PlacedMarker(42, 0.12, T)])
     cv2.imwrite(str(tmp_path / 'frame.png'), image)
     assert main(['detect-markers', str(tmp_path / 'frame.png'), '--dictionary', 'DICT_5X5_100',
                  '--camera', str(tmp_path / 'cam.yaml'), '--size', '0.12', '--json']) == 0

@@ -10,7 +10,7 @@ from ar_tracking.markers import MarkerConfigError
 from ar_tracking.markers.detect import apriltag_to_opencv_corners, make_backend, opencv_to_apriltag_corners
 from ar_tracking.markers.dictionaries import get_dictionary
 from ar_tracking.markers.pose import square_corners
-from ar_tracking.markers.synthetic import PlacedMarker, SyntheticCamera
+from ar_tracking.render.markers import MarkerRenderer, PlacedMarker
 
 MATCH_PX = 3.0
 
@@ -71,7 +71,9 @@ def test_both_backends_give_opencv_corners(backend):
     camera = CameraModel.from_intrinsics(640, 480, 500.0, 500.0, 319.5, 239.5)
     T = make_transform(matrix_from_rpy(np.pi + 0.25, -0.2, 0.4), [0.03, -0.02, 0.6])
     dictionary = get_dictionary('DICT_APRILTAG_36h11')
-    image = SyntheticCamera(camera, supersample=3).render(dictionary, [PlacedMarker(7, 0.12, T)])
+    # cv2's subpix corner here is off by 0.29-0.30 px on the box-filtered image (either renderer,
+    # supersample 4 and finer): its own bias, 0.01 px under the bound, which coarser sampling eats.
+    image = MarkerRenderer(camera, supersample=6).render(dictionary, [PlacedMarker(7, 0.12, T)])
     truth = camera.project(square_corners(0.12) @ T[:3, :3].T + T[:3, 3])
     (detection,) = make_backend(dictionary, backend).detect(image)
     assert detection.marker_id == 7

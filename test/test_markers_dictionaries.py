@@ -9,7 +9,7 @@ from ar_tracking.geometry.transforms import make_transform, matrix_from_rpy
 from ar_tracking.markers import MarkerConfigError
 from ar_tracking.markers.detect import make_backend
 from ar_tracking.markers.dictionaries import get_dictionary, load_custom_dictionary, predefined_names
-from ar_tracking.markers.synthetic import PlacedMarker, SyntheticCamera
+from ar_tracking.render.markers import MarkerRenderer, PlacedMarker
 
 CUSTOM = Path(__file__).resolve().parents[1] / 'params' / 'markers' / 'custom_dictionary.yaml'
 
@@ -35,7 +35,7 @@ def test_custom_dictionary_detects_its_ids():
     rot = matrix_from_rpy(np.pi + 0.2, 0.1, 0.3)
     markers = [PlacedMarker(608, 0.1, make_transform(rot, [-0.12, 0, 0.6])),
                PlacedMarker(610, 0.1, make_transform(rot, [0.12, 0, 0.6]))]
-    image = SyntheticCamera(camera, supersample=2).render(d, markers, noise_sigma=2.0, rng=np.random.default_rng(0))
+    image = MarkerRenderer(camera, supersample=2).render(d, markers, noise_sigma=2.0, rng=np.random.default_rng(0))
     assert sorted(det.marker_id for det in make_backend(d, 'aruco').detect(image)) == [608, 610]
 
 

@@ -6,7 +6,7 @@ from ar_tracking.geometry.transforms import make_transform, matrix_from_rpy
 from ar_tracking.markers.dictionaries import get_dictionary
 from ar_tracking.markers.flow import CornerCarrier
 from ar_tracking.markers.pose import square_corners
-from ar_tracking.markers.synthetic import PlacedMarker, SyntheticCamera
+from ar_tracking.render.markers import MarkerRenderer, PlacedMarker
 from ar_tracking.markers.tracker import MarkerTracker, TrackerConfig
 
 CAMERA = CameraModel.from_intrinsics(640, 480, 600.0, 600.0, 319.5, 239.5)
@@ -14,7 +14,7 @@ CAMERA = CameraModel.from_intrinsics(640, 480, 600.0, 600.0, 319.5, 239.5)
 
 def test_lost_marker_is_carried_for_max_frames_then_dropped():
     dictionary = get_dictionary('DICT_4X4_50')
-    synthetic = SyntheticCamera(CAMERA, supersample=2)
+    synthetic = MarkerRenderer(CAMERA, supersample=2)
     tracker = MarkerTracker(TrackerConfig(dictionary='DICT_4X4_50', flow_max_frames=2))
     rng = np.random.default_rng(0)
     poses = [make_transform(matrix_from_rpy(np.pi + 0.2, 0.1, 0.02 * k), [0.004 * k, 0.0, 0.7]) for k in range(5)]

@@ -6,7 +6,7 @@ from rclpy.parameter import Parameter
 from ar_tracking.camera.model import CameraModel
 from ar_tracking.geometry.transforms import invert_transform, make_transform, matrix_from_rpy, rotation_angle_deg
 from ar_tracking.markers.dictionaries import get_dictionary
-from ar_tracking.markers.synthetic import PlacedMarker, SyntheticCamera
+from ar_tracking.render.markers import MarkerRenderer, PlacedMarker
 from ar_tracking.testing.replay import Replay
 from msg_adapters.camera_info import model_to_camera_info
 from msg_adapters.diagnostics import msg_to_diagnostics
@@ -22,7 +22,7 @@ DICTIONARY = get_dictionary('DICT_4X4_50')
 
 @pytest.fixture(scope='module')
 def synthetic():
-    return SyntheticCamera(CAMERA, supersample=2)
+    return MarkerRenderer(CAMERA, supersample=2)
 
 
 def frontal(x, y, z, yaw=0.0):
