@@ -1,19 +1,16 @@
 """Which model edges a camera sees at a pose, sampled into points with their image normals."""
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
 from ar_tracking.camera.model import CameraModel
 from ar_tracking.markerless.model import ObjectModel
+from ar_tracking.render.visibility import OcclusionMap, edge_kinds, facing_camera, plane_offsets, self_occlusion
 
 # Edge samples closer than this to a segment's end are skipped: at a corner the normal is ambiguous.
 _END_MARGIN = 0.08
 _NEAR_M = 0.01
-# Depth test slack: relative and absolute (rasterised depth is exact at pixel centres only).
-_DEPTH_TOLERANCE = 0.005
-_DEPTH_TOLERANCE_M = 0.002
 # Edges side by side and within this angle of parallel are one edge to the image once blurred together.
 _PARALLEL_COS = np.cos(np.radians(25.0))
 
@@ -34,10 +31,8 @@ class EdgeSamples:
 
 def front_facing(model: ObjectModel, T_camera_model: np.ndarray) -> np.ndarray:
     """(F,) True where a face's outward side looks at the camera."""
-    R, t = T_camera_model[:3, :3], T_camera_model[:3, 3]
-    normals_camera = model.face_normals @ R.T
-    on_face = model.vertices[model.faces[:, 0]] @ R.T + t
-    return np.einsum('ij,ij->i', normals_camera, on_face) < 0
+    return facing_camera(model.face_normals, plane_offsets(model.vertices, model.faces, model.face_normals),
+                         T_camera_model)
 
 
 def visible_edges(model: ObjectModel, T_camera_model: np.ndarray) -> np.ndarray:
@@ -52,14 +47,8 @@ def visible_edges(model: ObjectModel, T_camera_model: np.ndarray) -> np.ndarray:
 
 
 def _edge_kinds(model: ObjectModel, T_camera_model: np.ndarray) -> tuple:
-    """(E,) bool each: occluding contours (one face towards the camera, one away, or a boundary),
-    and creases that show because a face of theirs looks at the camera."""
-    front = front_facing(model, T_camera_model)
-    f0, f1 = model.edge_faces[:, 0], model.edge_faces[:, 1]
-    front0 = front[f0]
-    front1 = np.where(f1 >= 0, front[np.maximum(f1, 0)], False)
-    has_two = f1 >= 0
-    return has_two & (front0 != front1), model.edge_is_crease & (front0 | front1)
+    """(E,) bool each: occluding contours and the creases that show (``render.visibility.edge_kinds``)."""
+    return edge_kinds(model.edge_faces, model.edge_is_crease, front_facing(model, T_camera_model))
 
 
 def sample_visible(model: ObjectModel, camera: CameraModel, T_camera_model: np.ndarray, step_px: float = 6.0,
@@ -116,7 +105,7 @@ def sample_visible(model: ObjectModel, camera: CameraModel, T_camera_model: np.n
     if not model.convex and ok.any():
         if occlusion_map is None:
             occlusion_map = self_occlusion_map(model, camera, T_camera_model)
-        ok[ok] = occlusion_map.shows(points_camera[ok], camera)
+        ok[ok] = occlusion_map.shows(camera.project_ideal(points_camera[ok]), depth[ok])
     normals = np.stack([-direction[:, 1], direction[:, 0]], 1) / np.maximum(norm, 1e-12)
     samples = EdgeSamples(points[ok], pixels[ok], normals[ok], edges[owner][ok])
     if separation_px > 0 and not model.planar and len(samples) > 1:
@@ -150,50 +139,15 @@ def _crowded(samples: EdgeSamples, contour: np.ndarray, separation_px: float, st
     return crowded
 
 
-@dataclass
-class OcclusionMap:
-    """The model's own z-buffer around it, in the ideal (pinhole) image: ``farthest`` (h, w) float32
-    holds the farthest model depth in each pixel's 3x3 neighbourhood (1e9 where empty), pixel (0, 0)
-    being ideal pixel ``origin``."""
-    farthest: np.ndarray
-    origin: np.ndarray
-
-    def shows(self, points_camera: np.ndarray, camera: CameraModel) -> np.ndarray:
-        """(N,) bool: which camera-frame points no nearer surface of the model hides.
-
-        An edge point shows where the map is not nearer than the point: on an edge one side is
-        the edge's own face or the background, never both sides a nearer surface of the model.
-        """
-        uv = camera.project_ideal(points_camera)
-        cr = np.rint(uv - self.origin).astype(np.int64)
-        h, w = self.farthest.shape
-        inside = (cr[:, 0] >= 0) & (cr[:, 0] < w) & (cr[:, 1] >= 0) & (cr[:, 1] < h)
-        depth = points_camera[:, 2]
-        out = np.ones(len(points_camera), bool)
-        out[inside] = (self.farthest[cr[inside, 1], cr[inside, 0]]
-                       >= depth[inside] * (1 - _DEPTH_TOLERANCE) - _DEPTH_TOLERANCE_M)
-        return out
-
-
 def self_occlusion_map(model: ObjectModel, camera: CameraModel, T_camera_model: np.ndarray) -> OcclusionMap:
-    """The model's z-buffer at a pose (the simulator's rasteriser), only over the model's own box in
-    the ideal image: the depth test needs no distortion remap and no empty image around the model."""
-    from ar_tracking.render import Canvas, rasterize_mesh
-
-    P = model.vertices @ T_camera_model[:3, :3].T + T_camera_model[:3, 3]
-    ahead = P[:, 2] > _NEAR_M
-    uv = camera.project_ideal(P[ahead])
-    # A model reaching behind the camera projects without bound: its box is cut to twice the image.
-    lo = np.floor(np.maximum(uv.min(axis=0), [-camera.width, -camera.height])) - 2 if len(uv) else np.zeros(2)
-    hi = np.ceil(np.minimum(uv.max(axis=0), [2 * camera.width, 2 * camera.height])) + 2 if len(uv) else np.ones(2)
-    w, h = (hi - lo + 1).astype(int)
-    K = camera.K.astype(float).copy()
-    K[0, 2] -= lo[0]
-    K[1, 2] -= lo[1]
-    zbuffer, _ = rasterize_mesh(Canvas(K, int(w), int(h), None, None, int(w), int(h)), T_camera_model,
-                                model.render_mesh)
-    farthest = cv2.dilate(np.where(np.isfinite(zbuffer), zbuffer, 1e9).astype(np.float32), np.ones((3, 3), np.uint8))
-    return OcclusionMap(farthest, lo)
+    """The model's occlusion map at a pose (``render.visibility.self_occlusion``) over its whole box in the
+    ideal image. It serves a nearby pose too, and on a model of a few hundred triangles rendering it all
+    costs no more than rendering only around the samples."""
+    faces = model.faces
+    # Closed, the model shows only its front faces.
+    if np.all(model.edge_faces[:, 1] >= 0):
+        faces = faces[front_facing(model, T_camera_model)]
+    return self_occlusion(model.vertices @ T_camera_model[:3, :3].T + T_camera_model[:3, 3], faces, camera)
 
 
 def project(camera: CameraModel, points_camera: np.ndarray) -> np.ndarray:

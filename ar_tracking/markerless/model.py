@@ -49,7 +49,6 @@ class ObjectModel:
             n = np.cross(b - a, c - a)
             self.face_normals = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-18)
         self.size_m = float(np.linalg.norm(np.ptp(self.vertices, axis=0)))
-        self._render_mesh = None
 
     @property
     def T_reference_model(self) -> np.ndarray:
@@ -57,14 +56,6 @@ class ObjectModel:
         T = np.eye(4)
         T[:3, 3] = -self.reference_point
         return T
-
-    @property
-    def render_mesh(self):
-        """The model as the simulator renderer's Mesh (for depth tests)."""
-        if self._render_mesh is None:
-            from ar_tracking.meshes import mesh_from_arrays
-            self._render_mesh = mesh_from_arrays(self.vertices, self.faces, self.name)
-        return self._render_mesh
 
 
 def load_object_model(path, *, units: str | None, scale: float = 1.0, name: str | None = None,

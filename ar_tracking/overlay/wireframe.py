@@ -14,13 +14,9 @@ import numpy as np
 
 from ar_tracking.camera import CameraModel
 from ar_tracking.overlay.draw import SHIFT, fixed_point
-from ar_tracking.render.raster import pixel_boxes, rasterize
+from ar_tracking.render.visibility import edge_kinds, facing_camera, plane_offsets, self_occlusion
 
-# A sample hidden by less than this (relative depth) is on the surface it belongs to.
-DEPTH_TOLERANCE = 0.01
 SAMPLE_PX = 2.0
-# How far outside the outline a silhouette sample is probed: past the pixel its own edge rounds to.
-OUTLINE_PROBE_PX = 1.5
 
 
 @dataclass
@@ -54,8 +50,8 @@ def build_edge_graph(vertices, faces, crease_deg: float = 25.0) -> EdgeGraph:
     cos = np.ones(len(uniq))
     cos[two] = np.einsum('ij,ij->i', normals[edge_faces[two, 0]], normals[edge_faces[two, 1]])
     crease = (~two) | (cos < np.cos(np.radians(crease_deg)))
-    offsets = np.einsum('ij,ij->i', normals, vertices[faces[:, 0]])
-    return EdgeGraph(vertices, faces, uniq, edge_faces, crease, normals, offsets, bool(two.all()))
+    return EdgeGraph(vertices, faces, uniq, edge_faces, crease, normals, plane_offsets(vertices, faces, normals),
+                     bool(two.all()))
 
 
 def sample_edges(graph: EdgeGraph, camera: CameraModel, T_camera_model: np.ndarray):
@@ -69,73 +65,29 @@ def sample_edges(graph: EdgeGraph, camera: CameraModel, T_camera_model: np.ndarr
     if np.any(v_cam[:, 2] <= 1e-3):
         return None
     ideal = camera.project_ideal(v_cam)
-    # Front faces see the camera centre: n_c . (0 - p_c) > 0, with n_c . p_c = n . p + n . R^T t
-    # for any point p of the face's plane, so no face needs to be transformed.
-    front = graph.face_offsets + graph.face_normals @ (R.T @ t) < 0
-    f0, f1 = graph.edge_faces[:, 0], graph.edge_faces[:, 1]
-    silhouette = (f1 >= 0) & (front[f0] != front[np.maximum(f1, 0)])
-    drawn = graph.crease | silhouette
-    edges = graph.edges[drawn]
+    front = facing_camera(graph.face_normals, graph.face_offsets, T_camera_model)
+    silhouette, _ = edge_kinds(graph.edge_faces, graph.crease, front)
+    # Creases are drawn in every view: those behind the surface dashed.
+    edges = graph.edges[graph.crease | silhouette]
     if len(edges) == 0:
         return None
     a, b = edges[:, 0], edges[:, 1]
-    # A silhouette edge is probed just outside the outline, away from its front face: there only
-    # another part can cover it. At the outline itself a curved surface turns away from the view
-    # so steeply that its own next pixel is nearer by more than any depth tolerance.
-    outward = np.zeros((len(edges), 2))
-    on_outline = silhouette[drawn]
-    if on_outline.any():
-        facing = np.where(front[f0], f0, f1)[drawn][on_outline]
-        direction = ideal[b[on_outline]] - ideal[a[on_outline]]
-        normal = np.stack([-direction[:, 1], direction[:, 0]], axis=1)
-        normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-9)
-        inward = ideal[graph.faces[facing]].mean(axis=1) - ideal[a[on_outline]]
-        outward[on_outline] = normal * np.where(np.einsum('ij,ij->i', normal, inward) > 0, -1.0, 1.0)[:, None]
     counts = np.clip(np.linalg.norm(ideal[a] - ideal[b], axis=1) / SAMPLE_PX, 2, 400).astype(int)
     owner = np.repeat(np.arange(len(edges)), counts)
     starts = np.cumsum(counts) - counts
     s = ((np.arange(owner.size) - starts[owner]) / (counts[owner] - 1))[:, None]
     pts = v_cam[a[owner]] * (1 - s) + v_cam[b[owner]] * s
     uv_ideal = camera.project_ideal(pts)
-    probe = uv_ideal + OUTLINE_PROBE_PX * outward[owner]
-    col, row = np.round(probe[:, 0]).astype(int), np.round(probe[:, 1]).astype(int)
+    col, row = np.round(uv_ideal[:, 0]), np.round(uv_ideal[:, 1])
     inside = (col >= 0) & (col < camera.width) & (row >= 0) & (row < camera.height)
     visible = np.ones(len(pts), bool)
     if inside.any():
-        # A closed surface is seen only through its front faces: half the triangles to draw.
+        # A closed surface is seen only through its front faces: half the triangles to draw. A few
+        # hundred samples need only the triangles around them.
         faces = graph.faces[front] if graph.closed else graph.faces
-        visible[inside] = _in_front(ideal, v_cam[:, 2], faces, col[inside], row[inside], pts[inside, 2],
-                                    ~on_outline[owner[inside]])
+        visible[inside] = self_occlusion(v_cam, faces, camera, uv_ideal[inside]).shows(uv_ideal[inside],
+                                                                                       pts[inside, 2])
     return camera.project(pts), visible, owner
-
-
-def _in_front(ideal, z, faces, col, row, sample_z, near_own_faces) -> np.ndarray:
-    """Whether each sample (pixel col, row; depth sample_z) is not behind the mesh; where
-    ``near_own_faces``, against the nearest surface of its pixel's neighbourhood.
-
-    Only the pixels the samples need are rasterised: a z-buffer of the samples' box, from the
-    triangles whose pixel box holds a sample or its neighbour (an integral image of the
-    sample mask answers that per triangle). A dense CAD model has thousands of triangles and
-    a few hundred samples, so most triangles cover none of them.
-    """
-    c0, r0 = col.min() - 1, row.min() - 1
-    width, height = col.max() + 2 - c0, row.max() + 2 - r0
-    needed = np.zeros((height, width), np.uint8)
-    needed[row - r0, col - c0] = 1
-    needed = cv2.dilate(needed, np.ones((3, 3), np.uint8))
-    hits = cv2.integral(needed)
-    uv = ideal - [c0, r0]
-    x0, x1, y0, y1 = (np.clip(v, 0, n).astype(int) for v, n in
-                      zip(pixel_boxes(uv[faces, 0], uv[faces, 1]), (width - 1, width - 1, height - 1, height - 1)))
-    # Needed pixels in each triangle's box, from four corners of the integral image. A box
-    # clamped onto the crop's border may count a border pixel it does not reach: that only
-    # rasterises a triangle for nothing.
-    covered = hits[y1 + 1, x1 + 1] - hits[y0, x1 + 1] - hits[y1 + 1, x0] + hits[y0, x0] > 0
-    depth, _ = rasterize(uv, z, faces, width, height, face_mask=covered)
-    # An edge lies on the border of its own faces: compare with the nearest surface around it.
-    nearest = cv2.erode(depth, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_REPLICATE)
-    surface = np.where(near_own_faces, nearest[row - r0, col - c0], depth[row - r0, col - c0])
-    return sample_z <= surface * (1 + DEPTH_TOLERANCE) + 1e-4
 
 
 def visible_edges(graph: EdgeGraph, camera: CameraModel, T_camera_model: np.ndarray):
