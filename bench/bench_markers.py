@@ -34,7 +34,7 @@ from ar_tracking.camera.model import CameraModel  # noqa: E402
 from ar_tracking.geometry.transforms import make_transform, matrix_from_rpy  # noqa: E402
 from ar_tracking.markers.dictionaries import get_dictionary  # noqa: E402
 from ar_tracking.markers.pose import square_corners  # noqa: E402
-from ar_tracking.markers.synthetic import PlacedMarker, SyntheticCamera  # noqa: E402
+from ar_tracking.render.markers import MarkerRenderer, PlacedMarker  # noqa: E402
 from ar_tracking.markers.tracker import MarkerTracker, TrackerConfig  # noqa: E402
 from ar_tracking.testing.replay import Replay  # noqa: E402
 from msg_adapters.camera_info import model_to_camera_info  # noqa: E402
@@ -48,7 +48,7 @@ CAMERA = CameraModel.from_intrinsics(640, 480, 600.0, 600.0, 319.5, 239.5)
 
 def render(count: int) -> list:
     dictionary = get_dictionary('DICT_4X4_50')
-    synthetic = SyntheticCamera(CAMERA, supersample=1)
+    synthetic = MarkerRenderer(CAMERA, supersample=1)
     rng = np.random.default_rng(0)
     cols = 5 if count > 1 else 1
     out = []
