@@ -15,6 +15,7 @@ import numpy as np
 
 from ar_tracking.errors import ArTrackingError
 from ar_tracking.meshes import LOADERS, UNIT_SCALE, MeshFileError, load_mesh
+from ar_tracking.render.visibility import edge_table
 
 IMAGE_FORMATS = ('.png', '.jpg', '.jpeg', '.bmp', '.tif', '.tiff', '.pgm')
 # A model smaller or larger than this (metres) was almost surely given the wrong unit.
@@ -122,22 +123,9 @@ def _is_convex(mesh) -> bool:
 
 def _trackable_edges(mesh, crease_deg: float):
     """Segments (E, 2, 3), adjacent faces (E, 2) with -1 for none, and which are creases (E,)."""
-    adjacency = np.asarray(mesh.face_adjacency, np.int64).reshape(-1, 2)
-    adj_edges = np.asarray(mesh.face_adjacency_edges, np.int64).reshape(-1, 2)
-    angles = np.asarray(mesh.face_adjacency_angles, float).reshape(-1)
-    # Coplanar neighbours (a quad split in two) share an edge that never shows.
-    keep = angles > np.radians(1.0)
-    edges, faces, crease = [adj_edges[keep]], [adjacency[keep]], [angles[keep] > np.radians(crease_deg)]
-    all_edges = np.sort(np.asarray(mesh.edges, np.int64), axis=1)
-    unique, first, counts = np.unique(all_edges, axis=0, return_index=True, return_counts=True)
-    boundary = counts == 1
-    if boundary.any():
-        edge_face = np.asarray(mesh.edges_face, np.int64)[first[boundary]]
-        edges.append(unique[boundary])
-        faces.append(np.stack([edge_face, np.full(len(edge_face), -1)], 1))
-        crease.append(np.ones(len(edge_face), bool))
-    E = np.vstack(edges)
-    return np.asarray(mesh.vertices, float)[E], np.vstack(faces), np.concatenate(crease)
+    edges, edge_faces, crease, _ = edge_table(np.asarray(mesh.faces, np.int64), np.asarray(mesh.face_normals, float),
+                                              crease_deg)
+    return np.asarray(mesh.vertices, float)[edges], edge_faces, crease
 
 
 def load_planar_template(path, *, width_m: float, name: str | None = None, min_gradient: float = 20.0,

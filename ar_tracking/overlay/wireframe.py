@@ -14,7 +14,7 @@ import numpy as np
 
 from ar_tracking.camera import CameraModel
 from ar_tracking.overlay.draw import SHIFT, fixed_point
-from ar_tracking.render.visibility import edge_kinds, facing_camera, plane_offsets, self_occlusion
+from ar_tracking.render.visibility import edge_kinds, edge_table, facing_camera, plane_offsets, self_occlusion
 
 SAMPLE_PX = 2.0
 
@@ -37,21 +37,9 @@ def build_edge_graph(vertices, faces, crease_deg: float = 25.0) -> EdgeGraph:
     faces = np.asarray(faces, dtype=np.int64)
     normals = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])
     normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-300)
-    half = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    owner = np.tile(np.arange(len(faces)), 3)
-    key = np.sort(half, axis=1)
-    order = np.lexsort((key[:, 1], key[:, 0]))
-    key, owner = key[order], owner[order]
-    uniq, start, count = np.unique(key, axis=0, return_index=True, return_counts=True)
-    edge_faces = np.full((len(uniq), 2), -1, dtype=np.int64)
-    edge_faces[:, 0] = owner[start]
-    two = count >= 2
-    edge_faces[two, 1] = owner[start[two] + 1]
-    cos = np.ones(len(uniq))
-    cos[two] = np.einsum('ij,ij->i', normals[edge_faces[two, 0]], normals[edge_faces[two, 1]])
-    crease = (~two) | (cos < np.cos(np.radians(crease_deg)))
-    return EdgeGraph(vertices, faces, uniq, edge_faces, crease, normals, plane_offsets(vertices, faces, normals),
-                     bool(two.all()))
+    edges, edge_faces, crease, closed = edge_table(faces, normals, crease_deg)
+    return EdgeGraph(vertices, faces, edges, edge_faces, crease, normals, plane_offsets(vertices, faces, normals),
+                     closed)
 
 
 def sample_edges(graph: EdgeGraph, camera: CameraModel, T_camera_model: np.ndarray):

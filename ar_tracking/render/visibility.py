@@ -2,6 +2,7 @@
 
 One piece for the overlay's hidden-line wireframe and the markerless tracker's edge samples:
 
+- ``edge_table``: a mesh's edges with their faces and which are creases;
 - ``facing_camera``: the faces turned towards the camera;
 - ``edge_kinds``: occluding contours (one face towards the camera, one away) and the creases
   that show because a face of theirs looks at the camera;
@@ -24,6 +25,30 @@ from ar_tracking.render.raster import NEAR_M, pixel_boxes, rasterize
 DEPTH_TOLERANCE = 0.005
 DEPTH_TOLERANCE_M = 0.0
 _NEIGHBOURHOOD = np.ones((3, 3), np.uint8)
+# Neighbours closer than this to coplanar (a quad split in two) share an edge that never shows.
+_COPLANAR_COS = np.cos(np.radians(1.0))
+
+
+def edge_table(faces: np.ndarray, face_normals: np.ndarray, crease_deg: float) -> tuple:
+    """The edges of triangles ``faces`` that can show: (edges (E, 2) vertex indices, edge_faces (E, 2)
+    face indices, -1 where open; crease (E,) bool: sharper than ``crease_deg`` or open; closed: every
+    edge has two faces, so back faces never show). An edge of more than two faces pairs the first two.
+    """
+    half = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    owner = np.tile(np.arange(len(faces)), 3)
+    key = np.sort(half, axis=1)
+    order = np.lexsort((key[:, 1], key[:, 0]))
+    key, owner = key[order], owner[order]
+    edges, start, count = np.unique(key, axis=0, return_index=True, return_counts=True)
+    edge_faces = np.full((len(edges), 2), -1, dtype=np.int64)
+    edge_faces[:, 0] = owner[start]
+    two = count >= 2
+    edge_faces[two, 1] = owner[start[two] + 1]
+    cos = np.full(len(edges), -1.0)
+    cos[two] = np.einsum('ij,ij->i', face_normals[edge_faces[two, 0]], face_normals[edge_faces[two, 1]])
+    keep = cos < _COPLANAR_COS
+    crease = (~two | (cos < np.cos(np.radians(crease_deg))))[keep]
+    return edges[keep], edge_faces[keep], crease, bool(two.all())
 
 
 def plane_offsets(vertices: np.ndarray, faces: np.ndarray, face_normals: np.ndarray) -> np.ndarray:
