@@ -21,9 +21,9 @@ from ar_tracking.camera.model import CameraModel
 from ar_tracking.render.mesh import clip_near
 from ar_tracking.render.raster import NEAR_M, pixel_boxes, rasterize
 
-# Depth test slack: relative and absolute (rasterised depth is exact at pixel centres only).
+# Depth test slack, relative: rasterised depth is exact at pixel centres only, and a sloped face's depth
+# changes across a pixel in proportion to its depth. Larger, a hidden edge would show near its ends.
 DEPTH_TOLERANCE = 0.005
-DEPTH_TOLERANCE_M = 0.0
 _NEIGHBOURHOOD = np.ones((3, 3), np.uint8)
 # Neighbours closer than this to coplanar (a quad split in two) share an edge that never shows.
 _COPLANAR_COS = np.cos(np.radians(1.0))
@@ -98,7 +98,7 @@ class OcclusionMap:
         inside = (cr[:, 0] >= 0) & (cr[:, 0] < w) & (cr[:, 1] >= 0) & (cr[:, 1] < h)
         out = np.ones(len(uv_ideal), bool)
         out[inside] = (self.farthest[cr[inside, 1], cr[inside, 0]]
-                       >= depth[inside] * (1 - DEPTH_TOLERANCE) - DEPTH_TOLERANCE_M)
+                       >= depth[inside] * (1 - DEPTH_TOLERANCE))
         return out
 
 
