@@ -75,7 +75,9 @@ def _read_covariance(values, what: str, field: str) -> np.ndarray | None:
 def _checked_covariance(cov, what: str) -> np.ndarray:
     """36 finite values (in any shape), or MessageError; the caller's array itself where it is one."""
     cov = np.asarray(cov, dtype=float)
-    if cov.size != 36 or not np.isfinite(cov).all():
+    # The sum of Python floats is finite exactly when every value is (or they overflow it, which
+    # np.isfinite settles): a fast test for a pose's covariance, which passes here every frame.
+    if cov.size != 36 or not (math.isfinite(sum(cov.ravel().tolist())) or np.isfinite(cov).all()):
         raise MessageError(f'{what}: covariance needs 6x6 finite values, got shape {cov.shape}')
     return cov
 

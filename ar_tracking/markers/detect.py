@@ -88,16 +88,16 @@ class ArucoBackend:
         corners, ids, _ = self._detector.detectMarkers(gray)
         if ids is None or len(ids) == 0:
             return []
-        corners = np.asarray(corners, dtype=np.float64).reshape(-1, 4, 2)
-        if self.on_edges:
-            cells = self.dictionary.marker_size_bits + 2 * self.dictionary.border_bits
-            corners, covariances = refine_corners_on_edges(gray, corners, cells, geometry)
-        else:
-            covariances = [None] * len(corners)
+        # One conversion of the (1, 4, 2) float32 arrays: np.asarray on the tuple converts them one by one.
+        corners = np.concatenate(corners).astype(np.float64)
         user_ids = self.dictionary.ids
-        return [Detection(marker_id=int(user_ids[int(i)]), corners_px=c,
-                          corner_covariance=None if cov is None or not np.all(np.isfinite(cov)) else cov)
-                for c, i, cov in zip(corners, ids.ravel(), covariances)]
+        found = [int(user_ids[i]) for i in ids.ravel().tolist()]
+        if not self.on_edges:
+            return [Detection(marker_id=i, corners_px=c) for c, i in zip(corners, found)]
+        cells = self.dictionary.marker_size_bits + 2 * self.dictionary.border_bits
+        corners, covariances = refine_corners_on_edges(gray, corners, cells, geometry)
+        return [Detection(marker_id=i, corners_px=c, corner_covariance=cov if np.all(np.isfinite(cov)) else None)
+                for c, i, cov in zip(corners, found, covariances)]
 
 
 def refine_corners_on_edges(gray: np.ndarray, corners: np.ndarray, cells: int, geometry=None) -> np.ndarray:
