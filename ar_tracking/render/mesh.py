@@ -20,9 +20,23 @@ def front_faces(mesh: Mesh, T_camera_object: np.ndarray) -> np.ndarray | None:
     """Faces turned towards the camera (None: draw all, the mesh is open and two-sided)."""
     if not mesh.watertight:
         return None
-    cam_in_object = invert_transform(T_camera_object)[:3, 3]
-    v0 = mesh.vertices[mesh.faces[:, 0]]
-    return np.einsum('ij,ij->i', mesh.face_normals, cam_in_object - v0) > 0
+    return facing_camera(mesh.face_normals, plane_offsets(mesh.vertices, mesh.faces, mesh.face_normals),
+                         T_camera_object)
+
+
+def plane_offsets(vertices: np.ndarray, faces: np.ndarray, face_normals: np.ndarray) -> np.ndarray:
+    """(F,) n . p of each face's plane, for ``facing_camera``."""
+    return np.einsum('ij,ij->i', face_normals, vertices[faces[:, 0]])
+
+
+def facing_camera(face_normals: np.ndarray, face_offsets: np.ndarray, T_camera_mesh: np.ndarray) -> np.ndarray:
+    """(F,) True where a face's outward side looks at the camera.
+
+    The face sees the camera centre when n_c . (0 - p_c) > 0, and n_c . p_c = n . p + n . R^T t
+    for any point p of its plane, so no face needs to be transformed.
+    """
+    R, t = T_camera_mesh[:3, :3], T_camera_mesh[:3, 3]
+    return face_offsets + face_normals @ (R.T @ t) < 0
 
 
 def clip_near(points: np.ndarray, faces: np.ndarray, near_m: float = NEAR_M * 1.001):

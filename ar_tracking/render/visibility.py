@@ -3,7 +3,8 @@
 One piece for the overlay's hidden-line wireframe and the markerless tracker's edge samples:
 
 - ``edge_table``: a mesh's edges with their faces and which are creases;
-- ``facing_camera``: the faces turned towards the camera;
+- ``facing_camera`` (the rasteriser's back-face test, from ``render.mesh``): the faces turned
+  towards the camera;
 - ``edge_kinds``: occluding contours (one face towards the camera, one away) and the creases
   that show because a face of theirs looks at the camera;
 - ``self_occlusion``: the mesh's own z-buffer in the ideal (pinhole) image, reduced to the
@@ -18,7 +19,7 @@ import cv2
 import numpy as np
 
 from ar_tracking.camera.model import CameraModel
-from ar_tracking.render.mesh import clip_near
+from ar_tracking.render.mesh import clip_near, facing_camera, plane_offsets
 from ar_tracking.render.raster import NEAR_M, pixel_boxes, rasterize
 
 # Depth test slack, relative: rasterised depth is exact at pixel centres only, and a sloped face's depth
@@ -49,21 +50,6 @@ def edge_table(faces: np.ndarray, face_normals: np.ndarray, crease_deg: float) -
     keep = cos < _COPLANAR_COS
     crease = (~two | (cos < np.cos(np.radians(crease_deg))))[keep]
     return edges[keep], edge_faces[keep], crease, bool(two.all())
-
-
-def plane_offsets(vertices: np.ndarray, faces: np.ndarray, face_normals: np.ndarray) -> np.ndarray:
-    """(F,) n . p of each face's plane, for ``facing_camera``."""
-    return np.einsum('ij,ij->i', face_normals, vertices[faces[:, 0]])
-
-
-def facing_camera(face_normals: np.ndarray, face_offsets: np.ndarray, T_camera_mesh: np.ndarray) -> np.ndarray:
-    """(F,) True where a face's outward side looks at the camera.
-
-    The face sees the camera centre when n_c . (0 - p_c) > 0, and n_c . p_c = n . p + n . R^T t
-    for any point p of its plane, so no face needs to be transformed.
-    """
-    R, t = T_camera_mesh[:3, :3], T_camera_mesh[:3, 3]
-    return face_offsets + face_normals @ (R.T @ t) < 0
 
 
 def edge_kinds(edge_faces: np.ndarray, crease: np.ndarray, front: np.ndarray) -> tuple:
