@@ -121,6 +121,8 @@ BAD_INPUTS = [
      'occluders[0].fraction', 'outside [0.0, 1.0]'),
     ('unknown target', lambda t, d: t.replace('targets: [m, tool]', 'targets: [m, hammer]'),
      'occluders[0].targets', 'hammer'),
+    ('no pixel samples', lambda t, d: t.replace('rate_hz: 5', 'rate_hz: 5\n  pixel_samples: 0'),
+     'camera.pixel_samples', 'outside [1, 8]'),
 ]
 
 
@@ -133,3 +135,26 @@ def test_bad_input_is_one_error_naming_the_key(tmp_path, what, mutate, key, word
     message = str(info.value)
     assert isinstance(info.value, ArTrackingError)
     assert f'bad.yaml: {key}' in message and words in message, message
+
+
+def test_pixel_samples_integrate_the_image_and_keep_the_truth_at_pixel_centres():
+    """pixel_samples 3 (each pixel averages 3 x 3 points of its area) against the default 1:
+    the same scene at pixel centres (owner and depth defined alike on >= 99 % of pixels: they
+    differ only on silhouettes, where the canvas point nearest a centre moves; depth within
+    0.1 % on >= 99 % of them, measured 0.02 % at the 99th percentile on a tilted face), the same light (mean grey within
+    0.5 level), and other values along the edges."""
+    one = Scenario.from_text(text(), source='one.yaml')
+    three = Scenario.from_text(text().replace('rate_hz: 5', 'rate_hz: 5\n  pixel_samples: 3'), source='three.yaml')
+    assert (one.imaging.pixel_samples, three.imaging.pixel_samples) == (1, 3)
+    a, truth_a = render_frame(one, 1_000_000_000, None, with_truth=True)
+    b, truth_b = render_frame(three, 1_000_000_000, None, with_truth=True)
+    same = truth_a.owner == truth_b.owner
+    print(f'owner equal on {100 * same.mean():.2f} %, mean grey {a.mean():.2f} / {b.mean():.2f}, '
+          f'{np.mean(a != b) * 100:.1f} % of values differ')
+    assert same.mean() >= 0.99
+    solid = np.isfinite(truth_a.depth) & np.isfinite(truth_b.depth)
+    assert np.mean(np.isfinite(truth_a.depth) == np.isfinite(truth_b.depth)) >= 0.99
+    both = same & solid
+    assert np.mean(np.isclose(truth_a.depth[both], truth_b.depth[both], rtol=1e-3)) >= 0.99
+    assert abs(float(a.mean()) - float(b.mean())) < 0.5
+    assert np.any(a != b)

@@ -4,6 +4,12 @@ Straight 3D edges stay straight in a pinhole image, so everything is drawn there
 result is resampled into the real camera's pixels through the inverse distortion of
 every pixel centre (computed once per camera model, to 1e-6 px). With zero distortion the
 canvas is the camera image itself and no resampling happens.
+
+A canvas ``supersample`` s times finer than the camera (``canvas_for(camera, s)``) gives a
+camera image two ways: ``to_camera`` samples it at each pixel centre (truth maps: owner,
+depth, masks), ``integrate`` averages it over each pixel's area as a sensor's pixel does.
+Point sampling of an edge whose ramp is not exactly a box of one pixel puts the located edge
+off by an amount that depends on its sub-pixel phase; area integration does not.
 """
 from dataclasses import dataclass
 from functools import lru_cache
@@ -29,6 +35,8 @@ class Canvas:
     map_y: np.ndarray | None
     camera_width: int
     camera_height: int
+    supersample: int = 1
+    distorted: bool = False
 
     def project(self, points_camera: np.ndarray):
         """(N, 3) camera-frame points -> (N, 2) canvas pixels and (N,) depths."""
@@ -43,18 +51,49 @@ class Canvas:
         return _rays(self.width, self.height, tuple(self.K.reshape(-1)))
 
     def to_camera(self, image: np.ndarray, interpolation=cv2.INTER_LINEAR, border_value=0) -> np.ndarray:
-        """Resample a canvas-sized image into the camera image."""
+        """Resample a canvas-sized image into the camera image at the pixel centres."""
         if self.map_x is None:
             return image
         fixed = _fixed_maps(self)
         return cv2.remap(image, fixed[0], fixed[1], interpolation, borderMode=cv2.BORDER_CONSTANT,
                          borderValue=border_value)
 
+    def integrate(self, image: np.ndarray, border_value=0) -> np.ndarray:
+        """A canvas-sized image averaged over each camera pixel's area (``to_camera`` at s = 1).
+
+        Without distortion a pixel is exactly its s x s canvas pixels. With it, the average of the
+        s x s canvas box (one ideal pixel) about the pixel centre's canvas position, interpolated
+        bilinearly: not the pixel's true footprint, which the lens scales (by 0.93 near the border
+        of the simulator's 640x480 lens), so an edge there is off by up to 0.04 px (0.01 px near
+        the centre). Averaging s x s undistorted sub-pixel points instead gives 0.013 px at the
+        border, but marker corners over a 40-pose sweep come out alike (edge-refined, s = 3:
+        0.0060 against 0.0054 px RMS) for 60 % more time per frame and ~2 s per camera for its maps.
+        """
+        s = self.supersample
+        if s == 1:
+            return self.to_camera(image, cv2.INTER_LINEAR, border_value)
+        if not self.distorted:
+            return cv2.resize(image, (self.camera_width, self.camera_height), interpolation=cv2.INTER_AREA)
+        map_x, map_y = _area_maps(self)
+        return cv2.remap(cv2.blur(image, (s, s)), map_x, map_y, cv2.INTER_LINEAR,
+                         borderMode=cv2.BORDER_CONSTANT, borderValue=border_value)
+
 
 @lru_cache(maxsize=16)
 def _fixed_maps(canvas: Canvas):
     """The maps in OpenCV's fixed-point form (1/32 px): remap runs several times faster."""
     return cv2.convertMaps(canvas.map_x, canvas.map_y, cv2.CV_16SC2)
+
+
+@lru_cache(maxsize=16)
+def _area_maps(canvas: Canvas):
+    """The maps for the box-filtered canvas, in float: remap then interpolates exactly, where the
+    fixed-point maps round the sample position to 1/32 canvas pixel (up to 4 grey levels at a
+    marker's edge). cv2.blur's box of even width s at index i covers i - s/2 .. i + s/2 - 1,
+    centred half a canvas pixel before i, hence the shift."""
+    if canvas.supersample % 2:
+        return canvas.map_x, canvas.map_y
+    return canvas.map_x + 0.5, canvas.map_y + 0.5
 
 
 @lru_cache(maxsize=8)
@@ -85,7 +124,8 @@ def _canvas(key, supersample: int) -> Canvas:
         if s == 1:
             return Canvas(K, width, height, None, None, width, height)
         u, v = np.meshgrid(np.arange(width, dtype=np.float32), np.arange(height, dtype=np.float32))
-        return Canvas(_scaled_K(K, s), width * s, height * s, (u + 0.5) * s - 0.5, (v + 0.5) * s - 0.5, width, height)
+        return Canvas(_scaled_K(K, s), width * s, height * s, (u + 0.5) * s - 0.5, (v + 0.5) * s - 0.5, width, height,
+                      s)
     u, v = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
     pixels = np.stack([u.ravel(), v.ravel()], axis=1).reshape(-1, 1, 2)
     criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
@@ -106,7 +146,7 @@ def _canvas(key, supersample: int) -> Canvas:
     # Pixel centres: canvas pixel i of a supersampled canvas covers [i - 0.5, i + 0.5] / s.
     maps = ((ideal - lo + 0.5) * s - 0.5).astype(np.float32).reshape(height, width, 2)
     return Canvas(_scaled_K(Kc, s), int(size[0]), int(size[1]), np.ascontiguousarray(maps[..., 0]),
-                  np.ascontiguousarray(maps[..., 1]), width, height)
+                  np.ascontiguousarray(maps[..., 1]), width, height, s, True)
 
 
 def _scaled_K(K, s):

@@ -4,8 +4,7 @@ For tests and benchmarks that need a marker image of a CameraModel without a sce
 markers are ``render_planar`` quads on the camera's ideal canvas (``canvas_for``),
 composited by coverage and depth as ``ar_tracking.sim.scene`` does, resampled through the
 lens distortion. With ``supersample`` s > 1 the canvas is s times finer and each image pixel
-is the box average of its s x s canvas pixels (exact without distortion; with it, the box of
-the pixel centre's canvas neighbourhood). The truth of a frame is its T_camera_marker.
+integrates its area (``Canvas.integrate``). The truth of a frame is its T_camera_marker.
 """
 from dataclasses import dataclass
 
@@ -66,7 +65,7 @@ class MarkerRenderer:
             region[:] = region * (1.0 - a) + 255.0 * layer.color * a
             solid = a >= 0.5
             depth[y0:y1, x0:x1][solid] = layer.depth[solid]
-        out = self._to_camera(image, float(background))
+        out = self._canvas.integrate(image, float(background))
         for box in occluders:
             coverage = self._coverage(box)
             out = out * (1.0 - coverage) + OCCLUDER_LEVEL * coverage
@@ -76,20 +75,6 @@ class MarkerRenderer:
             rng = np.random.default_rng() if rng is None else rng
             out = out + rng.normal(0.0, noise_sigma, out.shape).astype(np.float32)
         return np.clip(np.round(out), 0, 255).astype(np.uint8)
-
-    def _to_camera(self, image: np.ndarray, background: float) -> np.ndarray:
-        canvas, s = self._canvas, self.supersample
-        if canvas.map_x is None:
-            return image
-        if s > 1:
-            # cv2.blur's box of even width s at index i covers i - s/2 .. i + s/2 - 1: centred half
-            # a canvas pixel before i, hence the sampling shifted by half a pixel.
-            image = cv2.blur(image, (s, s))
-            shift = 0.5 if s % 2 == 0 else 0.0
-        else:
-            shift = 0.0
-        return cv2.remap(image, canvas.map_x + shift, canvas.map_y + shift, cv2.INTER_LINEAR,
-                         borderMode=cv2.BORDER_CONSTANT, borderValue=background)
 
     def _coverage(self, box) -> np.ndarray:
         """(H, W) share of each pixel (a unit square about its centre) inside the box."""

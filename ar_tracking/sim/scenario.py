@@ -197,6 +197,7 @@ class Imaging:
     shot_full_well: float = 0.0
     blur_exposure_s: float = 0.0
     blur_samples: int = 1
+    pixel_samples: int = 1            # per pixel side: a pixel averages pixel_samples^2 points of its area
     jpeg_quality: int = 90
     jpeg_in_raw: bool = False
     ambient: float = 0.35
@@ -407,6 +408,7 @@ def _imaging(cam: _Section) -> Imaging:
         gamma=cam.number('gamma', default=1.0, positive=True),
         jpeg_quality=cam.number('jpeg_quality', default=90, integer=True, low=1, high=100),
         jpeg_in_raw=bool(cam.raw('jpeg_in_raw', False)),
+        pixel_samples=cam.number('pixel_samples', default=1, integer=True, low=1, high=8),
     )
     if cam.has('noise'):
         n = cam.section('noise')

@@ -29,9 +29,11 @@ def render_frame(scenario: Scenario, t_ns: int, rng: np.random.Generator | None 
     """uint8 image (H, W, 3) BGR or (H, W) mono at acquisition time t_ns (mid-exposure).
 
     ``rng`` drives the noise (None: no noise). With ``with_truth`` returns (image, FrameTruth).
+    With ``imaging.pixel_samples`` s > 1 the scene is drawn s times finer and each pixel averages
+    its area (``Canvas.integrate``); the truth is what the pixel centre sees.
     """
     im = scenario.imaging
-    canvas = canvas_for(scenario.camera_model)
+    canvas = canvas_for(scenario.camera_model, im.pixel_samples)
     if im.blur_exposure_s > 0 and im.blur_samples > 1:
         offsets = (np.arange(im.blur_samples) + 0.5) / im.blur_samples - 0.5
         radiance = None
@@ -44,7 +46,7 @@ def render_frame(scenario: Scenario, t_ns: int, rng: np.random.Generator | None 
             _, owner, depth = render_radiance(scenario, canvas, t_ns / NS)
     else:
         radiance, owner, depth = render_radiance(scenario, canvas, t_ns / NS)
-    radiance = canvas.to_camera(radiance, cv2.INTER_LINEAR, border_value=(0, 0, 0))
+    radiance = canvas.integrate(radiance, border_value=(0, 0, 0))
     image = apply_imaging(radiance, im, t_ns / NS, rng)
     if not with_truth:
         return image
