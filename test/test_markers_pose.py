@@ -1,9 +1,9 @@
 """Pose math and covariance against the exact truth of rendered sequences.
 
-The corner models (subpix shrink, edge lines) are fitted on a calibration sequence of the
-simulator's frames (``ar_tracking.sim``, scenario truth) and checked on four held-out
-sequences, where the issue's NEES bound is not met yet (the table-driven test, strict xfail,
-says why); it is met on single-marker frames of ``ar_tracking.render.markers`` (no scenario:
+The corner models (subpix shrink, edge lines, edge fits + floor) are fitted on a calibration
+sequence of the simulator's frames (``ar_tracking.sim``, scenario truth), point-sampled and
+area-integrated, and checked on four held-out sequences, where the issue's NEES bound is not
+met yet (the table-driven test, strict xfail, says why); it is met on single-marker frames of ``ar_tracking.render.markers`` (no scenario:
 random attitudes through the CameraModel) with subpix corners and a measured sigma.
 """
 import numpy as np
@@ -66,10 +66,11 @@ TEST_PATH = '''
       - {t_s: 4, position: [-0.25, -0.2, 0.32], look_at: [0, 0, 0], up: [0, 1, 0]}'''
 
 
-def simulated(path, seed, rate_hz=10):
+def simulated(path, seed, rate_hz=10, pixel_samples=1):
     """(image, camera, truth T_camera_marker, truth corners) of a 0.15 m marker along a path."""
     sim = scenario('sim_640x480.yaml', path, 'dictionary: DICT_4X4_50, id: 3, size_m: 0.15', rate_hz, 4, 0.006,
                    seed=seed)
+    sim.imaging.pixel_samples = pixel_samples
     rng = np.random.default_rng(seed)
     for t_ns in sim.frame_times_ns():
         corners = sim.marker_corners_px(int(t_ns)).get(('m', 3))
@@ -153,8 +154,28 @@ HELD_OUT = {
 }
 
 
+# Point-sampled frames (the simulator's default: each pixel sees its centre) and area-integrated
+# ones (``pixel_samples: 3``: each pixel averages 3 x 3 points of its area, as a sensor's pixel
+# integrates its light). Past 3 the edge-located corners of noise-free frames of the test path
+# move little closer to the truth (0.0069 / 0.0056 / 0.0064 px RMS at 3 / 4 / 6, 0.0153 px
+# point-sampled), at 2.3x the render time of 1 (37 against 16 ms a frame).
+PIXEL_SAMPLES = {'point-sampled': 1, 'area-integrated': 3}
+
+
 @pytest.fixture(scope='module')
-def detected_sequences():
+def sequences_by_sampling():
+    """(``detect_sequences``, ``fitted_corner_models``) per entry of PIXEL_SAMPLES, on first use."""
+    cache = {}
+
+    def get(sampling):
+        if sampling not in cache:
+            detected = detect_sequences(PIXEL_SAMPLES[sampling])
+            cache[sampling] = detected, fitted_corner_models(detected)
+        return cache[sampling]
+    return get
+
+
+def detect_sequences(pixel_samples):
     """Per sequence: the camera and, per frame, (stamp, grey image, truth T, subpix and
     edge-refined detections of the marker), the calibration sequence at 30 Hz, the held-out
     ones at 20 Hz (80 frames: one frame is 1.25 % of the share)."""
@@ -165,7 +186,7 @@ def detected_sequences():
     for name, (path, seed, rate_hz) in {'calibration': (CALIBRATION_PATH, 1, 30),
                                         **{k: (*v, 20) for k, v in HELD_OUT.items()}}.items():
         frames = []
-        for t_ns, image, camera, T, _ in simulated(path, seed, rate_hz=rate_hz):
+        for t_ns, image, camera, T, _ in simulated(path, seed, rate_hz=rate_hz, pixel_samples=pixel_samples):
             pinhole = probe.pinhole_for(camera)
             gray, found = probe.detect(image, pinhole)
             subpix = [d for d in found if d.marker_id == 3]
@@ -179,32 +200,43 @@ def detected_sequences():
     return out
 
 
-def fitted_corner_models(detected_sequences) -> dict:
-    """TrackerConfig corner-noise parameters per refinement, fitted on the calibration sequence
-    against its truth: the subpix shrink with its residual sigma, the edge-line model with its
-    CornerFloor (maximum likelihood, ``fit_corner_noise``)."""
+def fitted_corner_models(detected) -> dict:
+    """TrackerConfig corner-noise parameters per corner model, fitted on the calibration sequence
+    against its truth: the subpix shrink with its residual sigma; for edges the edge-line model
+    with its CornerFloor, and the edge fits' own covariance with a CornerFloor (maximum
+    likelihood, ``fit_corner_noise``)."""
     from ar_tracking.markers.pose import fit_corner_noise
-    camera, frames = detected_sequences['calibration']
+    camera, frames = detected['calibration']
     pinhole = MarkerTracker(TrackerConfig()).pinhole_for(camera)
     truth = [project(T, square_corners(0.15), pinhole.K) for _, _, T, found in frames if found['subpix']]
     subpix = [pinhole.ideal(found['subpix'][0].corners_px) for *_, found in frames if found['subpix']]
     shrink = CornerShrink.fit(subpix, truth)
-    seen = [(T, found['edges'][0].corners_px) for _, _, T, found in frames if found['edges']]
-    image = np.array([c for _, c in seen])
-    lines, floor = fit_corner_noise(image, np.array([T for T, _ in seen]), np.repeat(square_corners(0.15)[None],
-                                    len(seen), axis=0), pinhole.K, pinhole.ideal(image.reshape(-1, 2)).reshape(-1, 4, 2))
-    return {'subpix': dict(corner_sigma_px=independent_sigma_px(subpix, truth, shrink),
-                           corner_shrink_offset_px=shrink.offset_px, corner_shrink_inverse_px2=shrink.inverse_px2,
-                           corner_shrink_sigma_px=shrink.sigma_px),
-            'edges': dict(corner_refinement='edges', edge_offset_sigma_px=lines.offset_px,
-                          edge_offset_aligned_px=lines.offset_aligned_px, edge_end_sigma_px=lines.end_px,
-                          edge_end_aligned_px=lines.end_aligned_px, corner_floor_sigma_px=floor.floor_px,
-                          corner_scale_sigma_px=floor.scale_px, corner_scale_inverse_px2=floor.scale_inverse_px2)}
+    def fit(seen, **own):
+        image = np.array([d.corners_px for _, d in seen])
+        return fit_corner_noise(image, np.array([T for T, _ in seen]), np.repeat(square_corners(0.15)[None], len(seen),
+                                axis=0), pinhole.K, pinhole.ideal(image.reshape(-1, 2)).reshape(-1, 4, 2), **own)
+    seen = [(T, found['edges'][0]) for _, _, T, found in frames if found['edges']]
+    lines, floor = fit(seen)
+    measured = [(T, d) for T, d in seen if d.corner_covariance is not None]
+    _, own_floor = fit(measured, own_covariance=np.array([d.corner_covariance for _, d in measured]))
+
+    def floor_parameters(f):
+        return dict(corner_floor_sigma_px=f.floor_px, corner_scale_sigma_px=f.scale_px,
+                    corner_scale_inverse_px2=f.scale_inverse_px2)
+    return {'subpix + shrink': dict(corner_sigma_px=independent_sigma_px(subpix, truth, shrink),
+                                    corner_shrink_offset_px=shrink.offset_px,
+                                    corner_shrink_inverse_px2=shrink.inverse_px2,
+                                    corner_shrink_sigma_px=shrink.sigma_px),
+            'edges + line model': dict(corner_refinement='edges', edge_offset_sigma_px=lines.offset_px,
+                                       edge_offset_aligned_px=lines.offset_aligned_px, edge_end_sigma_px=lines.end_px,
+                                       edge_end_aligned_px=lines.end_aligned_px, **floor_parameters(floor)),
+            'edges own + floor': dict(corner_refinement='edges', **floor_parameters(own_floor))}
 
 
-def nees_of(detected, refinement: str, config: dict) -> np.ndarray:
+def nees_of(detected, config: dict) -> np.ndarray:
     """The tracker's NEES (6 dof) against the truth on every frame of a detected sequence."""
     camera, frames = detected
+    refinement = config.get('corner_refinement', 'subpix')
     tracker = MarkerTracker(TrackerConfig(dictionary='DICT_4X4_50', default_size_m=0.15, **config))
     pinhole = tracker.pinhole_for(camera)
     nees = []
@@ -216,49 +248,67 @@ def nees_of(detected, refinement: str, config: dict) -> np.ndarray:
     return np.array(nees)
 
 
-# The corner models fitted on the calibration sequence miss the 90 % on every held-out sequence
-# today (see the test's docstring): strict, so a model that meets it shows up as XPASS.
-@pytest.mark.xfail(strict=True, reason='the corner models fitted once miss 90 % on these sequences (root cause '
-                                       'in the docstring)')
-@pytest.mark.parametrize('refinement', ['edges', 'subpix'])
-@pytest.mark.parametrize('sequence', list(HELD_OUT))
-def test_corner_model_nees_inside_chi_square_bounds_on_held_out_simulator_frames(detected_sequences, refinement,
-                                                                                 sequence):
+# No corner model fitted once meets the 90 % on every held-out sequence, point-sampled or
+# area-integrated (see the test's docstring): strict, so a model that meets it shows up as XPASS.
+@pytest.mark.xfail(strict=True, reason='no corner model fitted once reaches 90 % on every held-out sequence '
+                                       '(root cause in the docstring)')
+@pytest.mark.parametrize('model', ['edges own + floor', 'edges + line model', 'subpix + shrink'])
+@pytest.mark.parametrize('sampling', list(PIXEL_SAMPLES))
+def test_corner_model_nees_inside_chi_square_bounds_on_held_out_simulator_frames(sequences_by_sampling, sampling,
+                                                                                 model):
     """The issue's acceptance on the simulator's frames: NEES (6 dof) against the scenario's truth
-    inside the 95 % chi-square bounds for >= 90 % of the frames of each held-out sequence,
-    the corner model fitted once on the calibration sequence (another path, seed, noise draw).
+    inside the 95 % chi-square bounds for >= 90 % of the frames of each held-out sequence, the
+    corner model fitted once on the calibration sequence (another path, seed, noise draw), on
+    point-sampled and on area-integrated frames (``pixel_samples`` 1 and 3).
 
-    Not met: edge-refined corners with the EdgeLineNoise model reach 83-89 %, the default
-    subpix corners with the shrink model 30-65 % (printed). Why: the corners' errors are not
-    noise but the detector's deterministic bias, which a model fitted on one sequence
-    transfers to another only as far as the views look alike. cv2's subpix window is 0.3 of
-    the marker's module size (3x3 px under ~40 px, 11x11 from ~75 px); inside it cornerSubPix
-    pulls an L-corner inwards (0.34 px at the smallest window, 0.11 px at the largest) and
-    turns the quad by up to 0.4 px with the sign of the edges' angle to the pixel grid
-    (correlation 0.8 with sin 4 theta: the finite-difference gradient's direction bias). The
-    edge fits are off by 0.01-0.03 px, but by 0.1-0.16 px in their turn along edges within a
-    pixel of a grid line (the rendering's sub-pixel phase), and how many such edges a sequence
-    has and how long they are moves its share. Pose errors are the corner
-    errors' linear image (the linearised fit's NEES equals the tracker's): no wrong IPPE
-    branch is involved.
+    Not met (shares printed; test, turned 45, turned 90, turned -35..-70):
+      point-sampled    edges own + floor 90.0 / 70.5 / 75.0 / 82.5, edges + line model
+                       88.8 / 83.3 / 87.5 / 87.5, subpix + shrink 56.2 / 29.5 / 43.8 / 65.0;
+      area-integrated  edges own + floor 88.8 / 79.5 / 88.8 / 82.5, edges + line model
+                       77.5 / 80.8 / 88.8 / 88.8, subpix + shrink 71.2 / 64.1 / 47.5 / 91.2.
+    The corners' errors are mostly deterministic, not noise. Point-sampled, the rendering puts
+    an edge off by up to 0.1-0.16 px in its turn where it runs within a pixel of a grid line
+    (its sub-pixel phase: the bilinear texture's ramp is no one-pixel box); area-integrated,
+    edge-fitted corners of noise-free frames are 0.007 px RMS from the truth (0.015 point-
+    sampled), and with the sensor noise their error is that bias (0.008 px RMS, up to 0.02 px
+    along grid-aligned edges) plus the noise (0.007 px, which the fits' own covariance puts at
+    0.009 px): comparable parts, so the own covariance plus a floor is too large for small
+    markers (NEES below the bound) and too small where the bias peaks (above it). The bias left
+    does not average out along a grid-aligned edge: the planar renderer's bilinear texture ramp
+    (1-2 canvas px wide, not a one-pixel box: a fronto-parallel edge 0.025 px off at 3 samples,
+    0.008 px at 2 and 4, as the texel-to-canvas ratio goes), the edge locator's own error (its
+    sampled profile integral: 0.002-0.004 px RMS per point on an exact box edge) and the 8-bit
+    image. The edge-line model's grid-aligned terms do not vanish on area-integrated frames
+    (fitted 0.004 px offset, 0.13 px end difference, against 0.029 / 0.075 px point-sampled). cv2's subpix corners are biased by the detector itself: its window is 0.3 of
+    the module size (3x3 px under ~40 px, 11x11 from ~75 px), inside it cornerSubPix pulls an
+    L-corner inwards (0.34 px at the smallest window, 0.11 px at the largest) and turns the quad
+    by up to 0.4 px with the sign of sin 4 theta (theta the edges' angle to the pixel grid), on
+    area-integrated frames as much as point-sampled ones; the shrink model takes out the pull,
+    not the turn, and no Gaussian covariance describes what is left: where a consistent
+    covariance matters, use ``edges``. Pose errors are the corner errors' linear image (the
+    linearised fit's NEES equals the tracker's): no wrong IPPE branch is involved.
     """
-    models = fitted_corner_models(detected_sequences)
+    detected, models = sequences_by_sampling(sampling)
+    config = models[model]
     low, high = chi2.ppf([0.025, 0.975], 6)
-    nees = nees_of(detected_sequences[sequence], refinement, models[refinement])
-    inside = float(np.mean((nees > low) & (nees < high)))
-    print(f'{refinement} on {sequence!r}: {len(nees)} frames, NEES inside [{low:.2f}, {high:.2f}] {100 * inside:.1f} % '
-          f'(below {100 * np.mean(nees <= low):.1f} %, above {100 * np.mean(nees >= high):.1f} %), '
-          f'median {np.median(nees):.1f}')
-    assert inside >= 0.9
+    shares = {}
+    for sequence in HELD_OUT:
+        nees = nees_of(detected[sequence], config)
+        shares[sequence] = float(np.mean((nees > low) & (nees < high)))
+        print(f'{model}, {sampling}, {sequence!r}: {len(nees)} frames, NEES inside [{low:.2f}, {high:.2f}] '
+              f'{100 * shares[sequence]:.1f} % (below {100 * np.mean(nees <= low):.1f} %, above '
+              f'{100 * np.mean(nees >= high):.1f} %), median {np.median(nees):.1f}')
+    assert min(shares.values()) >= 0.9
 
 
-def test_edge_fits_own_covariance_is_not_consistent(detected_sequences):
+def test_edge_fits_own_covariance_is_not_consistent(sequences_by_sampling):
     """What the EdgeLineNoise model is for: the edge fits' own covariance (their residual
     scatter) misses the grid-aligned edges' bias, NEES inside the 95 % bounds for well under
     90 % of a held-out sequence and mostly above them. Printed: both shares."""
     low, high = chi2.ppf([0.025, 0.975], 6)
-    own = nees_of(detected_sequences['test'], 'edges', {'corner_refinement': 'edges'})
-    model = nees_of(detected_sequences['test'], 'edges', fitted_corner_models(detected_sequences)['edges'])
+    detected, models = sequences_by_sampling('point-sampled')
+    own = nees_of(detected['test'], {'corner_refinement': 'edges'})
+    model = nees_of(detected['test'], models['edges + line model'])
     shares = {k: (float(np.mean((n > low) & (n < high))), float(np.mean(n >= high))) for k, n in
               (('own', own), ('model', model))}
     print(', '.join(f'{k}: inside {100 * i:.1f} %, above {100 * a:.1f} %' for k, (i, a) in shares.items()))

@@ -603,7 +603,8 @@ class EdgeLineNoise:
 
 
 def fit_corner_noise(image_corners: np.ndarray, true_poses: np.ndarray, points: np.ndarray, K: np.ndarray,
-                     ideal: np.ndarray | None = None) -> tuple[EdgeLineNoise, 'CornerFloor']:
+                     ideal: np.ndarray | None = None,
+                     own_covariance: np.ndarray | None = None) -> tuple[EdgeLineNoise, 'CornerFloor']:
     """The EdgeLineNoise and CornerFloor under which the pose errors of markers seen with known
     poses (a calibration sequence with truth, views of varied distance and orientation) are
     most likely. Detected corners (M, 4, 2) in the image, their true poses (M, 4, 4), the
@@ -612,7 +613,10 @@ def fit_corner_noise(image_corners: np.ndarray, true_poses: np.ndarray, points: 
 
     Maximum likelihood in the six dimensions of a pose, not the eight of its corners: the two
     corner combinations no pose change produces (the quad's projective skew) say nothing about
-    the covariance a pose needs, and weighing them pulls the fit off."""
+    the covariance a pose needs, and weighing them pulls the fit off.
+
+    With ``own_covariance`` (M, 8, 8), the refinement's own corner covariances (the edge fits'),
+    only the CornerFloor on top of them is fitted and the EdgeLineNoise comes back zero."""
     from scipy.optimize import minimize
     image_corners = np.asarray(image_corners, float)
     ideal = image_corners if ideal is None else np.asarray(ideal, float)
@@ -621,13 +625,17 @@ def fit_corner_noise(image_corners: np.ndarray, true_poses: np.ndarray, points: 
     G = np.linalg.solve(J.mT @ J, J.mT)                      # pose error per corner error, to first order
     errors = (G @ (ideal - truth).reshape(len(ideal), 8, 1))[..., 0]
     lines = (*_edge_lines(ideal), grid_phase_spans(image_corners))
+    start = np.array([0.01, 0.03, 0.03, 0.07, 0.01, 0.01, 0.5])
+    free = slice(0, 7) if own_covariance is None else slice(4, 7)
 
-    def negative_log_likelihood(parameters):
-        parameters = np.abs(parameters)
-        S = G @ (EdgeLineNoise._covariance(parameters[:4], *lines)
-                 + CornerFloor(*parameters[4:]).covariance(ideal)) @ G.mT
+    def negative_log_likelihood(free_parameters):
+        parameters = np.zeros(7)
+        parameters[free] = np.abs(free_parameters)
+        base = EdgeLineNoise._covariance(parameters[:4], *lines) if own_covariance is None else own_covariance
+        S = G @ (base + CornerFloor(*parameters[4:]).covariance(ideal)) @ G.mT
         return 0.5 * float(np.sum(np.linalg.slogdet(S)[1])
                            + np.einsum('mi,mi->', errors, np.linalg.solve(S, errors[..., None])[..., 0]))
-    best = np.abs(minimize(negative_log_likelihood, [0.01, 0.03, 0.03, 0.07, 0.01, 0.01, 0.5], method='Nelder-Mead',
-                           options={'maxiter': 20000, 'xatol': 1e-7, 'fatol': 1e-7}).x)
+    best = np.zeros(7)
+    best[free] = np.abs(minimize(negative_log_likelihood, start[free], method='Nelder-Mead',
+                                 options={'maxiter': 20000, 'xatol': 1e-7, 'fatol': 1e-7}).x)
     return EdgeLineNoise(*best[:4].tolist()), CornerFloor(*best[4:].tolist())
