@@ -95,12 +95,13 @@ def _rvec_to_left_perturbation(rotvec) -> np.ndarray:
         b = 1.0 / t2 - (1.0 + math.cos(theta)) / (2.0 * theta * math.sin(theta))
     # J_l^-1 = I - [r]x / 2 + b [r]x^2, with [r]x^2 = r r^T - |r|^2 I.
     d = 1.0 - b * t2
-    return np.array([[0.0, 0.0, 0.0, d + b * x * x, 0.5 * z + b * x * y, -0.5 * y + b * x * z],
-                     [0.0, 0.0, 0.0, -0.5 * z + b * x * y, d + b * y * y, 0.5 * x + b * y * z],
-                     [0.0, 0.0, 0.0, 0.5 * y + b * x * z, -0.5 * x + b * y * z, d + b * z * z],
-                     [1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-                     [0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
-                     [0.0, 0.0, 1.0, 0.0, 0.0, 0.0]])
+    # A flat list: numpy reads it faster than nested ones.
+    return np.array([0.0, 0.0, 0.0, d + b * x * x, 0.5 * z + b * x * y, -0.5 * y + b * x * z,
+                     0.0, 0.0, 0.0, -0.5 * z + b * x * y, d + b * y * y, 0.5 * x + b * y * z,
+                     0.0, 0.0, 0.0, 0.5 * y + b * x * z, -0.5 * x + b * y * z, d + b * z * z,
+                     1.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                     0.0, 1.0, 0.0, 0.0, 0.0, 0.0,
+                     0.0, 0.0, 1.0, 0.0, 0.0, 0.0]).reshape(6, 6)
 
 
 # The reprojection Jacobian by (dt, dtheta) of a point at pc = a + t (a = R p), scaled row by
@@ -139,8 +140,8 @@ def refine_poses(rvecs: np.ndarray, tvecs: np.ndarray, points: np.ndarray, pixel
                  iterations: int = 10, tolerance_px: float = 1e-3):
     """Minimise the reprojection error of M poses, each from its closed-form start.
 
-    Poses as OpenCV's rotation vectors and translations (M, 3), points (M, N, 3), pixels
-    (M, N, 2). Returns (T (M, 4, 4), residuals (M, N, 2), J (M, 2N, 6), their sums of
+    Poses as OpenCV's rotation vectors and translations, (M, 3) or M vectors (3,) or (3, 1),
+    points (M, N, 3) and pixels (M, N, 2), or sequences of M (N, 3) and (N, 2). Returns (T (M, 4, 4), residuals (M, N, 2), J (M, 2N, 6), their sums of
     squares (M,)) at the result, J by (dt, dtheta) as the covariance needs it.
     Levenberg-Marquardt: a step is kept only where it lowers the cost, else it is retried
     damped (``FIRST_DAMPING``); a pose stops where its step would move its corners by less than
@@ -152,7 +153,8 @@ def refine_poses(rvecs: np.ndarray, tvecs: np.ndarray, points: np.ndarray, pixel
     """
     m = len(points)
     if m >= VECTORISED_FROM_POSES:
-        R, t, residuals, J, cost = _refine_batch(rotvecs_to_matrices(np.asarray(rvecs, float)), np.array(tvecs, dtype=float),
+        R, t, residuals, J, cost = _refine_batch(rotvecs_to_matrices(np.asarray(rvecs, float).reshape(m, 3)),
+                                                 np.array(tvecs, dtype=float).reshape(m, 3),
                                                  np.asarray(points, float), np.asarray(pixels, float), K,
                                                  iterations, tolerance_px)
     else:
@@ -175,9 +177,12 @@ def _refine_one(rvec: np.ndarray, tvec: np.ndarray, points: np.ndarray, pixels: 
                 iterations: int, tolerance_px: float):
     """One pose in OpenCV's (rvec, tvec) with QR steps: (R, t, residuals, J by (dt, dtheta),
     cost). A result with a point behind the camera keeps the start."""
-    start = rvec, tvec
-    projected, jacobian = cv2.projectPoints(points, rvec, tvec, K, None)
-    residuals = projected.reshape(-1, 2) - pixels
+    # The pose as one column (rvec; tvec) and the residuals as one column: a step is one
+    # subtraction and a solve, no reshaping.
+    pose = start = np.concatenate((rvec, tvec)).reshape(6, 1)
+    target = pixels.reshape(-1, 1)
+    projected, jacobian = cv2.projectPoints(points, pose[:3], pose[3:], K, None)
+    residuals = projected.reshape(-1, 1) - target
     cost = np.vdot(residuals, residuals)
     start_fit = jacobian, residuals, cost
     limit = tolerance_px**2 * len(points)
@@ -189,18 +194,18 @@ def _refine_one(rvec: np.ndarray, tvec: np.ndarray, points: np.ndarray, pixels: 
         # squares of [J; sqrt(damping) diag(|J columns|)] delta = [r; 0].
         if damping:
             solved, delta = cv2.solve(np.vstack([J, np.diag(np.sqrt(damping) * np.linalg.norm(J, axis=0))]),
-                                      np.vstack([residuals.reshape(-1, 1), np.zeros((6, 1))]), flags=cv2.DECOMP_QR)
+                                      np.vstack([residuals, np.zeros((6, 1))]), flags=cv2.DECOMP_QR)
         else:
-            solved, delta = cv2.solve(J, residuals.reshape(-1, 1), flags=cv2.DECOMP_QR)
+            solved, delta = cv2.solve(J, residuals, flags=cv2.DECOMP_QR)
         if not solved:
             break
         if k:
             moved = J @ delta
             if np.vdot(moved, moved) <= limit:
                 break
-        c_rvec, c_tvec = rvec - delta[:3, 0], tvec - delta[3:, 0]
-        c_projected, c_jacobian = cv2.projectPoints(points, c_rvec, c_tvec, K, None)
-        c_residuals = c_projected.reshape(-1, 2) - pixels
+        candidate = pose - delta
+        c_projected, c_jacobian = cv2.projectPoints(points, candidate[:3], candidate[3:], K, None)
+        c_residuals = c_projected.reshape(-1, 1) - target
         c_cost = np.vdot(c_residuals, c_residuals)
         if c_cost > cost:
             damping = damping * 10.0 if damping else FIRST_DAMPING
@@ -208,12 +213,12 @@ def _refine_one(rvec: np.ndarray, tvec: np.ndarray, points: np.ndarray, pixels: 
                 break
             continue
         damping = damping / 10.0 if damping > FIRST_DAMPING else 0.0
-        rvec, tvec, jacobian, residuals, cost = c_rvec, c_tvec, c_jacobian, c_residuals, c_cost
+        pose, jacobian, residuals, cost = candidate, c_jacobian, c_residuals, c_cost
     # d(u)/d(tvec x) = fx / z: every point in front of the camera where it is positive.
-    if rvec is not start[0] and jacobian[::2, 3].min() <= 0:
-        (rvec, tvec), (jacobian, residuals, cost) = start, start_fit
-    return (cv2.Rodrigues(rvec)[0], tvec, residuals, jacobian[:, :6] @ _rvec_to_left_perturbation(rvec.tolist()),
-            cost)
+    if pose is not start and min(jacobian[::2, 3].tolist()) <= 0:
+        pose, (jacobian, residuals, cost) = start, start_fit
+    return (cv2.Rodrigues(pose[:3])[0], pose[3:, 0], residuals.reshape(-1, 2),
+            jacobian[:, :6] @ _rvec_to_left_perturbation(pose[:3, 0].tolist()), cost)
 
 
 def _refine_batch(R: np.ndarray, t: np.ndarray, points: np.ndarray, pixels: np.ndarray, K: np.ndarray,
@@ -324,30 +329,33 @@ def ippe_planar(points: np.ndarray, pixels: np.ndarray, K: np.ndarray) -> list[P
 def lone_marker_poses(points, pixels, K: np.ndarray, branches: list, sigma_px: list, squares: list):
     """Poses of M lone markers from their corners (4, 3) and ideal pixels (4, 2) (sequences
     of M), IPPE's two solutions of each told apart by its target's ``branches`` with its
-    corner noise ``sigma_px``: rotation vectors (M, 3), translations (M, 3), whether each is
-    still ambiguous, and whether it is finite (IPPE finds no pose on degenerate corners).
+    corner noise ``sigma_px``: rotation vectors and translations (M vectors (3, 1), as
+    ``refine_poses`` takes them), whether each is still ambiguous, and whether it is finite
+    (IPPE finds no pose on degenerate corners).
     ``squares[k]``: marker k's corners are ``square_corners`` (IPPE's square solver applies)."""
-    found = [cv2.solvePnPGeneric(P, X, K, None, flags=cv2.SOLVEPNP_IPPE_SQUARE if square else cv2.SOLVEPNP_IPPE)[1:]
-             for P, X, square in zip(points, pixels, squares)]
+    found = [f if len(f[0]) == 2 else _NO_SOLUTIONS
+             for f in (cv2.solvePnPGeneric(P, X, K, None, flags=cv2.SOLVEPNP_IPPE_SQUARE if square
+                                           else cv2.SOLVEPNP_IPPE)[1:]
+                       for P, X, square in zip(points, pixels, squares))]
     # Python floats from here, 14 a marker (two rvecs, two tvecs, two errors): a few numbers
-    # per marker, where numpy's cost per call would dominate.
-    values = np.concatenate([v for rvecs, tvecs, errors in (f if len(f[0]) == 2 else _NO_SOLUTIONS for f in found)
-                             for v in (*rvecs, *tvecs, errors)]).ravel().tolist()
-    poses, ambiguous, finite = [], [], []
-    for k, (b, sigma, P) in enumerate(zip(branches, sigma_px, points)):
+    # per marker, where numpy's cost per call would dominate. The chosen pose stays OpenCV's arrays.
+    values = np.concatenate([v for rvecs, tvecs, errors in found for v in (*rvecs, *tvecs, errors)]).ravel().tolist()
+    rvecs, tvecs, ambiguous, finite = [], [], [], []
+    for k, (b, sigma, P, (r, t, _)) in enumerate(zip(branches, sigma_px, points, found)):
         v = values[14 * k:14 * k + 14]
-        finite.append(math.isfinite(sum(v)))
-        if not finite[-1]:
+        ok = math.isfinite(sum(v))
+        finite.append(ok)
+        if ok:
+            scale = len(P) / (2.0 * sigma**2)
+            chosen, a = b.choose([rotvec_to_quat_xyzw(v[0:3]), rotvec_to_quat_xyzw(v[3:6])],
+                                 [scale * v[12] ** 2, scale * v[13] ** 2])
+        else:
             b.reset()  # nothing to follow: the branches start afresh on the next good frame
-            poses.append(v[0:3] + v[6:9])
-            ambiguous.append(False)
-            continue
-        scale = len(P) / (2.0 * sigma**2)
-        chosen, a = b.choose([rotvec_to_quat_xyzw(v[0:3]), rotvec_to_quat_xyzw(v[3:6])], [scale * v[12] ** 2, scale * v[13] ** 2])
-        poses.append(v[3 * chosen:3 * chosen + 3] + v[6 + 3 * chosen:9 + 3 * chosen])
+            chosen, a = 0, False
+        rvecs.append(r[chosen])
+        tvecs.append(t[chosen])
         ambiguous.append(a)
-    poses = np.array(poses).reshape(-1, 6)
-    return poses[:, :3], poses[:, 3:], ambiguous, finite
+    return rvecs, tvecs, ambiguous, finite
 
 
 # What stands for IPPE's two solutions where it finds none (degenerate corners).
@@ -388,7 +396,9 @@ class IppeBranches:
         order = (0, 1)
         reset = self._tracks is None or quat_angle_rad(*pair) < self.merge
         if not reset:
-            (a00, a01), (a10, a11) = [[quat_angle_rad(track, q) for q in pair] for track in self._tracks]
+            (t0, t1), (q0, q1) = self._tracks, pair
+            a00, a01, a10, a11 = (quat_angle_rad(t0, q0), quat_angle_rad(t0, q1), quat_angle_rad(t1, q0),
+                                  quat_angle_rad(t1, q1))
             order = (0, 1) if a00 + a11 <= a01 + a10 else (1, 0)
             # A jump no motion between two frames explains: the past says nothing about this pose.
             reset = min(max(a00, a11), max(a01, a10)) > self.max_jump

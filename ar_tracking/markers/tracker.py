@@ -268,7 +268,8 @@ class MarkerTracker:
             return []
         detections = [d for _, found in grouped for d in found.values()]
         # One undistortion call for every corner of the frame, one call for each corner model.
-        ideal = pinhole.ideal(np.concatenate([d.corners_px for d in detections])).reshape(-1, 4, 2)
+        ideal = pinhole.ideal(detections[0].corners_px if len(detections) == 1
+                              else np.concatenate([d.corners_px for d in detections])).reshape(-1, 4, 2)
         added = None
         if self.shrink.active:  # on the undistorted corners: the lens barely changes a 0.1-0.4 px pull
             ideal, added = self.shrink.correct(ideal)
@@ -277,14 +278,21 @@ class MarkerTracker:
             added = floor if added is None else added + floor
         lines = (self.edge_noise.covariance(ideal, np.array([d.corners_px for d in detections]))
                  if self.edge_noise.active else None)
-        lone, maps, row = [], {}, 0
+        # Lone markers' inputs gathered in the one pass: targets, IPPE's inputs and their rows.
+        lone, points, branches, sigmas, squares, rows, maps, row = [], [], [], [], [], [], {}, 0
         for target, found in grouped:
             noise = self._noise.get(target.name)
             if noise is None:
                 noise = self._noise[target.name] = CornerNoise(self.config.corner_sigma_px,
                                                                pooled=self.config.pool_corner_noise)
             if len(found) == 1:
-                lone.append((target, found, noise, row))
+                marker_id = next(iter(found))
+                lone.append((target, found, noise, marker_id))
+                points.append(target.markers[marker_id])
+                branches.append(self._branches_of(target.name, stamp_ns))
+                sigmas.append(noise.pooled_sigma_px)
+                squares.append(bool(target.plain_square_size_m))
+                rows.append(row)
             else:
                 row_of = dict(zip(found, range(row, row + len(found))))
                 corners = {i: ideal[r] for i, r in row_of.items()}
@@ -297,21 +305,16 @@ class MarkerTracker:
                          cv2.Rodrigues(np.ascontiguousarray(where.T_camera_target[:3, :3]))[0].ravel(),
                          where.T_camera_target[:3, 3], *where.points_and_pixels(target, corners)))
             row += len(found)
-        batches = []  # (targets, start rvecs, tvecs (B, 3), points (B, N, 3), ideal pixels (B, N, 2))
+        batches = []  # (targets, start rvecs, tvecs, points, ideal pixels): arrays or sequences, B of each
         if lone:
             # Targets with one marker in view, located together (maps.locate_map does the same for one).
-            rows = [r for *_, r in lone]
-            points = np.array([target.markers[next(iter(found))] for target, found, _, _ in lone])
             pixels = ideal if len(rows) == len(ideal) else ideal[rows]
-            rvecs, tvecs, ambiguous, finite = lone_marker_poses(
-                points, pixels, pinhole.K, [self._branches_of(target.name, stamp_ns) for target, *_ in lone],
-                [noise.pooled_sigma_px for _, _, noise, _ in lone],
-                [bool(target.plain_square_size_m) for target, *_ in lone])
-            entries = [_Located(target, found, noise, list(found), [], a, [r])
-                       for (target, found, noise, r), a in zip(lone, ambiguous)]
+            rvecs, tvecs, ambiguous, finite = lone_marker_poses(points, pixels, pinhole.K, branches, sigmas, squares)
+            entries = [_Located(target, found, noise, [i], [], a, [r])
+                       for (target, found, noise, i), a, r in zip(lone, ambiguous, rows)]
             if not all(finite):
-                entries = [e for e, ok in zip(entries, finite) if ok]
-                rvecs, tvecs, points, pixels = rvecs[finite], tvecs[finite], points[finite], pixels[finite]
+                entries, rvecs, tvecs, points, pixels = (
+                    [x for x, ok in zip(seq, finite) if ok] for seq in (entries, rvecs, tvecs, points, pixels))
             if entries:
                 batches.append((entries, rvecs, tvecs, points, pixels))
         for located in maps.values():
