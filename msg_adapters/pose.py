@@ -11,7 +11,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from ar_tracking.geometry.transforms import make_transform, matrix_to_quat_xyzw, quat_xyzw_to_matrix
+from ar_tracking.geometry.transforms import make_transform, matrix_to_quat_xyzw, quat_xyzw_to_matrix, rows_to_quat_xyzw
 from msg_adapters.errors import MessageError, reads
 from msg_adapters.factory import RCLPY
 from msg_adapters.time import header_fields, make_header
@@ -88,7 +88,12 @@ def _write_covariance(cov, what: str) -> np.ndarray:
 
 
 def _check_transform(T, what: str) -> np.ndarray:
-    """T as a float 4x4 if it is rigid, else MessageError.
+    """T as a float 4x4 if it is rigid, else MessageError."""
+    return _rigid_rows(T, what)[0]
+
+
+def _rigid_rows(T, what: str) -> tuple[np.ndarray, list]:
+    """T as a float 4x4 and its rows as Python floats if it is rigid, else MessageError.
 
     Every pose a tracker publishes passes here, so the check is written out on Python floats
     (R^T R against I, det R > 0, last row 0 0 0 1): numpy's per-call cost made it the
@@ -97,7 +102,8 @@ def _check_transform(T, what: str) -> np.ndarray:
     T = np.asarray(T, dtype=float)
     if T.shape != (4, 4):
         raise MessageError(f'{what}: T needs a finite 4x4 matrix, got shape {T.shape}')
-    (a, b, c, x), (d, e, f, y), (g, h, i, z), last = T.tolist()
+    rows = T.tolist()
+    (a, b, c, x), (d, e, f, y), (g, h, i, z), last = rows
     if not math.isfinite(a + b + c + d + e + f + g + h + i + x + y + z + sum(last)):
         raise MessageError(f'{what}: T needs a finite 4x4 matrix, got NaN or Inf')
     # Columns of R: (a, d, g), (b, e, h), (c, f, i).
@@ -108,7 +114,7 @@ def _check_transform(T, what: str) -> np.ndarray:
     if (gram_error > ROTATION_TOLERANCE or det <= 0
             or max(abs(last[0]), abs(last[1]), abs(last[2]), abs(last[3] - 1.0)) > ROTATION_TOLERANCE):
         raise MessageError(f'{what}: T is not a rigid transform (rotation not orthonormal or last row not 0 0 0 1)')
-    return T
+    return T, rows
 
 
 @reads('geometry_msgs/msg/Pose')
@@ -125,10 +131,10 @@ def set_pose_msg(pose, T, what: str = 'cannot write Pose'):
     message builds its default first and throws it away (four Quaternions per
     PoseWithCovarianceStamped), which made writing a pose cost three times as much.
     """
-    T = _check_transform(T, what)
-    qx, qy, qz, qw = matrix_to_quat_xyzw(T[:3, :3]).tolist()
+    _, rows = _rigid_rows(T, what)
+    qx, qy, qz, qw = rows_to_quat_xyzw(rows)
     position, orientation = pose.position, pose.orientation
-    position.x, position.y, position.z = T[0, 3].item(), T[1, 3].item(), T[2, 3].item()
+    position.x, position.y, position.z = rows[0][3], rows[1][3], rows[2][3]
     orientation.x, orientation.y, orientation.z, orientation.w = qx, qy, qz, qw
     return pose
 
@@ -188,7 +194,7 @@ def pose_with_covariance_to_cdr(pose: StampedPose) -> bytes:
     for ``Publisher.publish``: a tracker publishing a pose per target every frame saves
     building the message object and rclpy's field-by-field conversion of it."""
     what = 'cannot write PoseWithCovarianceStamped'
-    T = _check_transform(pose.T, what)
+    _, rows = _rigid_rows(pose.T, what)
     covariance = _ZERO_COVARIANCE_CDR if pose.covariance is None else _checked_covariance(pose.covariance,
                                                                                            what).tobytes()
     sec, nanosec = divmod(int(pose.stamp_ns), 1_000_000_000)
@@ -197,7 +203,7 @@ def pose_with_covariance_to_cdr(pose: StampedPose) -> bytes:
     except struct.error:
         raise MessageError(f'{what}: stamp {pose.stamp_ns} ns is outside builtin_interfaces/Time') from None
     return b''.join((stamp, _cdr_frame_id(pose.frame_id),
-                     _CDR_POSE.pack(T[0, 3], T[1, 3], T[2, 3], *matrix_to_quat_xyzw(T[:3, :3]).tolist()),
+                     _CDR_POSE.pack(rows[0][3], rows[1][3], rows[2][3], *rows_to_quat_xyzw(rows)),
                      covariance))
 
 

@@ -55,12 +55,18 @@ def quat_xyzw_to_matrix(q) -> np.ndarray:
 
 
 def matrix_to_quat_xyzw(R: np.ndarray) -> np.ndarray:
-    """Unit quaternion with w >= 0 (Shepperd's method, stable for every rotation).
+    """Unit quaternion with w >= 0 (Shepperd's method, stable for every rotation)."""
+    return np.array(rows_to_quat_xyzw(np.asarray(R, dtype=float)[:3, :3].tolist()))
+
+
+def rows_to_quat_xyzw(rows) -> tuple:
+    """``matrix_to_quat_xyzw`` of a rotation given as rows of Python floats (a 4x4's rows do:
+    the fourth column and row are not read), as a tuple of floats.
 
     In Python floats: every pose message of every tracked target passes here, and numpy's
     per-element indexing cost more than the arithmetic.
     """
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(R, dtype=float)[:3, :3].tolist()
+    (r00, r01, r02, *_), (r10, r11, r12, *_), (r20, r21, r22, *_) = rows[:3]
     tr = r00 + r11 + r22
     if tr > 0:
         s = 2.0 * math.sqrt(tr + 1.0)
@@ -77,7 +83,7 @@ def matrix_to_quat_xyzw(R: np.ndarray) -> np.ndarray:
     norm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     if q[3] < 0:
         norm = -norm
-    return np.array([q[0] / norm, q[1] / norm, q[2] / norm, q[3] / norm])
+    return q[0] / norm, q[1] / norm, q[2] / norm, q[3] / norm
 
 
 def rotvec_to_matrix(rotvec) -> np.ndarray:

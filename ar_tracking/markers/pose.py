@@ -158,10 +158,11 @@ def refine_poses(rvecs: np.ndarray, tvecs: np.ndarray, points: np.ndarray, pixel
                                                  np.asarray(points, float), np.asarray(pixels, float), K,
                                                  iterations, tolerance_px)
     else:
-        parts = zip(*(_refine_one(r, t_k, P, X, K, iterations, tolerance_px)
-                      for r, t_k, P, X in zip(rvecs, tvecs, points, pixels)))
+        parts = [_refine_one(r, t_k, P, X, K, iterations, tolerance_px)
+                 for r, t_k, P, X in zip(rvecs, tvecs, points, pixels)]
         # One pose's arrays as a batch of one by a view: np.array's copy costs more than the view.
-        R, t, residuals, J, cost = ((part[0][None] if m == 1 else np.array(part)) for part in parts)
+        R, t, residuals, J, cost = ((part[None] for part in parts[0]) if m == 1
+                                    else (np.array(part) for part in zip(*parts)))
     T = np.zeros((m, 4, 4))
     T[:, :3, :3], T[:, :3, 3], T[:, 3, 3] = R, t, 1.0
     return T, residuals, J, cost

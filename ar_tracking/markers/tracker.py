@@ -198,13 +198,17 @@ class MarkerTracker:
 
     def process_detections(self, gray, detections: list[Detection], pinhole: IdealPinhole,
                            stamp_ns: int) -> FrameResult:
-        unknown, known = [], []
+        unknown, known, grouped = [], [], {}
         for d in detections:
-            (known if self.target_of(d.marker_id) is not None else unknown).append(d)
+            target = self.target_of(d.marker_id)
+            if target is None:
+                unknown.append(d)
+            else:
+                known.append(d)
+                grouped.setdefault(target.name, (target, {}))[1][d.marker_id] = d
         # Only markers that belong to a target are worth carrying.
         everything = self.carrier.carry(gray, known)
-        grouped = {}
-        for d in everything:
+        for d in everything[len(known):]:
             target = self.target_of(d.marker_id)
             grouped.setdefault(target.name, (target, {}))[1][d.marker_id] = d
 
@@ -244,11 +248,11 @@ class MarkerTracker:
         if lines is not None:
             blocks = lines[rows]
         else:
-            sigma = np.array([entry.noise.sigma_px for entry in batch for _ in entry.rows])
+            sigma = [entry.noise.sigma_px for entry in batch for _ in entry.rows]
             if added is None and len(rows) == len(batch) and all(detections[r].corner_covariance is None
                                                                  for r in rows):
-                return sigma**2  # independent noise: pose_covariances takes the variances
-            blocks = sigma[:, None, None] ** 2 * _EYE8
+                return np.array([s * s for s in sigma])  # independent noise: pose_covariances takes the variances
+            blocks = np.array(sigma)[:, None, None] ** 2 * _EYE8
             for k, row in enumerate(rows):
                 if detections[row].corner_covariance is not None:
                     blocks[k] = detections[row].corner_covariance
