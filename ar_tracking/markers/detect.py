@@ -115,9 +115,11 @@ def refine_corners_on_edges(gray: np.ndarray, corners: np.ndarray, cells: int, g
     corners (and get a NaN covariance).
 
     Returns (corners (M, 4, 2), covariances (M, 8, 8)): the corners' covariance in ideal
-    pixels from each line's offset and angle variance, measured by its fit residuals (samples
-    closer than a pixel count as one). Corners that share an edge share its error, which is
-    why an independent-noise model misstates the pose covariance of edge-fitted corners.
+    pixels from each line's offset and angle variance: its points' scatter about the fit (pooled
+    over the marker's four edges, samples closer than a pixel counting as one) and, for the
+    offset, the error of the two levels, which all points of an edge share. Corners that share
+    an edge share its error, which is why an independent-noise model misstates the pose
+    covariance of edge-fitted corners.
     """
     image_corners = corners
     if geometry is not None:
@@ -155,9 +157,17 @@ def refine_corners_on_edges(gray: np.ndarray, corners: np.ndarray, cells: int, g
     levels = sample(levels_at)                                                      # (m, 4, S, 2)
     dark, bright = np.median(levels[..., 0], axis=2), np.median(levels[..., 1], axis=2)   # (m, 4)
     contrast = bright - dark
-    w = np.clip((profile - dark[..., None, None]) / np.maximum(contrast, 1e-6)[..., None, None], 0.0, 1.0)
+    # Clipped only far beyond the two levels: clipping at them would cut the noise on one side of each
+    # plateau, moving the edge by ~0.4 sigma times the plateau's length, and the white side is noisier.
+    w = np.clip((profile - dark[..., None, None]) / np.maximum(contrast, 1e-6)[..., None, None], -0.5, 1.5)
     step = (2.0 * reach / (EDGE_PROFILE - 1))[..., None]
     integral = 0.5 * (w[..., 1:] + w[..., :-1]).sum(axis=3) * step
+    # The levels are shared by all points of an edge, so their error moves the whole line, which the
+    # fit's residuals cannot show: the profile's position moves by (dark length dD + bright length dB) / C.
+    bright_length = integral.mean(axis=2)
+    level_variance = (np.square(2.0 * reach - bright_length) * _median_variance(levels[..., 0])
+                      + np.square(bright_length) * _median_variance(levels[..., 1])) / np.square(
+                          np.maximum(contrast, 1e-6))
     edge_points = points + (reach[..., None] - integral)[..., None] * n[:, :, None, :]  # (m, 4, S, 2)
     mean = edge_points.mean(axis=2)
     centred = edge_points - mean[:, :, None, :]
@@ -169,7 +179,14 @@ def refine_corners_on_edges(gray: np.ndarray, corners: np.ndarray, cells: int, g
     b = np.stack([np.roll(offset, 1, axis=1), offset], axis=2)
     with np.errstate(all='ignore'):
         refined = np.linalg.solve(A + 1e-12 * np.eye(2), b[..., None])[..., 0]
-    covariances = _edge_corner_covariance(values[..., 0], centred, direction, A, refined, mean, length)
+    # Each edge's scatter has only EDGE_SAMPLES - 2 degrees of freedom: a variance that noisy makes its own
+    # NEES wider than the chi-square. The four edges of a marker see the same image noise; a point's variance
+    # scales with reach^2 / contrast^2 (the profile integral's), so the marker's four are pooled on that scale.
+    scale = np.square(reach / np.maximum(contrast, 1e-6))
+    point_variance = scale * np.mean(values[..., 0] / scale, axis=1, keepdims=True) / (EDGE_SAMPLES - 2)
+    level_variance = scale * np.mean(level_variance / scale, axis=1, keepdims=True)
+    covariances = _edge_corner_covariance(point_variance, centred, direction, A, refined, mean, length,
+                                          level_variance)
     moved = np.linalg.norm(refined - corners, axis=2).max(axis=1)
     good = (contrast.min(axis=1) >= MIN_EDGE_CONTRAST) & np.all(np.isfinite(refined), axis=(1, 2)) \
         & (moved <= 0.5 * cell.min(axis=1))
@@ -179,13 +196,22 @@ def refine_corners_on_edges(gray: np.ndarray, corners: np.ndarray, cells: int, g
     return np.where(good[:, None, None], refined, image_corners), covariances
 
 
-def _edge_corner_covariance(scatter_min, centred, direction, A, corners, mean, length) -> np.ndarray:
-    """(M, 8, 8) corner covariance from the four line fits of each marker (see refine_corners_on_edges)."""
+def _median_variance(samples: np.ndarray) -> np.ndarray:
+    """(m, 4) variance of the median of each edge's samples (m, 4, S), from their spread (MAD):
+    pi / 2 times the mean's for normal samples."""
+    spread = 1.4826 * np.median(np.abs(samples - np.median(samples, axis=2, keepdims=True)), axis=2)
+    return 0.5 * np.pi * np.square(spread) / samples.shape[2]
+
+
+def _edge_corner_covariance(point_variance, centred, direction, A, corners, mean, length,
+                            level_variance) -> np.ndarray:
+    """(M, 8, 8) corner covariance from the four line fits of each marker: ``point_variance`` (M, 4)
+    of their points and ``level_variance`` (M, 4) shared by all points of an edge, px^2 across each
+    edge (see refine_corners_on_edges)."""
     samples = centred.shape[2]
-    point_variance = scatter_min / (samples - 2)                                    # (m, 4), px^2 across the edge
     independent = np.minimum(samples, 0.76 * length + 1.0)
     along = np.einsum('mesi,mei->mes', centred, direction)
-    offset_variance = point_variance / independent
+    offset_variance = point_variance / independent + level_variance
     angle_variance = point_variance / (np.sum(along**2, axis=2) * independent / samples)
     # Where line j passes corner i, an offset do and turn dt of the line move it across by do + a dt.
     m = len(corners)
