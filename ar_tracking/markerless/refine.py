@@ -5,10 +5,13 @@ gradient whose direction agrees with the normal (polarity-free, so it survives a
 monotonic or non-linear change of illumination), to sub-pixel precision. The pose then
 minimises the point-to-edge-line distances with Tukey weights re-estimated every
 iteration, so edges hidden by an occluder (their match lands on the occluder's texture)
-stop pulling. Coarse-to-fine over an image pyramid widens the capture range. Model edges
-running side by side closer than the level's blur are left out but for the occluding contour
-among them (``edges.sample_visible``): the image shows them as one edge, which the others would
-take for theirs.
+stop pulling. Coarse-to-fine over an image pyramid widens the capture range. While tracking, a
+``PosePrior`` (the last pose and its uncertainty grown by a frame's motion) joins the edges in the
+normal equations: a direction the edges barely fix (the turn of a part about its axis of symmetry)
+stays where it was instead of following the one or two edges that see it, and the covariance
+returned is the posterior's, so it grows while that direction is unseen. Model edges
+running side by side closer than the level's blur are left out, all of them (``resolvable_samples``):
+the image shows them as one edge lying anywhere between them, as their contrasts have it.
 """
 from dataclasses import dataclass
 
@@ -16,8 +19,8 @@ import cv2
 import numpy as np
 
 from ar_tracking.camera.model import CameraModel
-from ar_tracking.geometry.transforms import rotvec_to_matrix, make_transform, skew
-from ar_tracking.markerless.edges import EdgeSamples, sample_visible, self_occlusion_map
+from ar_tracking.geometry.transforms import matrix_to_rotvec, rotvec_to_matrix, make_transform, skew
+from ar_tracking.markerless.edges import EdgeSamples, _crowded, sample_visible, self_occlusion_map
 from ar_tracking.markerless.model import ObjectModel
 
 # |cos| between the image gradient and the expected edge normal for a match (30 degrees).
@@ -33,13 +36,39 @@ TUKEY_C = 4.685
 CONVERGED = 1e-5
 # Translation and rotation about the optical axis: the similarity-like part of a pose.
 IN_PLANE = np.array([0, 1, 2, 5])
-# Smoothing (pixels) of the full-resolution image before its gradient. The gradient peak of an edge moves
-# towards the side whose intensity slopes away from it (the limb-darkened rim of a lit cylinder) by
-# sigma^2 times that slope over the step: the wider the blur, the larger a small object's outline and
-# the nearer its depth. Coarser levels (detection, capture range) keep sigma 1.
+# Smoothing (pixels) of the full-resolution image before its gradient: narrow, so edges a pixel or two
+# apart stay apart. (A lit cylinder's sloped rim does not shift its gradient peak measurably: on the
+# demo's tool at the true pose the outline samples find their edges at +0.03 px median; what a wider blur
+# moved was the depth through pairs of model edges closer than the blur, now left out.) Coarser levels
+# (detection, capture range) keep sigma 1.
 FULL_RESOLUTION_SIGMA = 0.5
 # Parallel model edges closer than this (pixels of the level searched) blur into one image edge.
 SEPARATION_PX = 2.5
+# Samples a few pixels apart on one edge share its error (aliasing, texture and shading across it), so the
+# edges tell less than independent residuals would: their information is divided by this. Measured on
+# the demo's tool rendered by the simulator (63 frames, each refined from the previous true pose): median
+# NEES 20.5 of the plain covariance where chi-square with 6 dof has 5.35.
+EDGE_ERROR_SHARING = 4.0
+
+
+def resolvable_samples(model: ObjectModel, camera: CameraModel, T_camera_model: np.ndarray, step_px: float,
+                       max_samples: int, occlusion_map, separation_px: float) -> EdgeSamples:
+    """The visible edge samples but those of parallel edges closer than ``separation_px``, every one of them.
+
+    Which of two such edges the single image edge follows depends on contrasts the model does not
+    know, and keeping the occluding contour of the pair (``sample_visible``'s choice, for when it
+    stands against the background) misleads as often: on the demo's tool, the disc's near rim is a
+    contour against the tool's own base, 0.2-1.5 px outside the top-face crease whose step the image
+    shows, and its samples found that edge 0.7 px inwards (median, at the true pose); seen down its axis,
+    the base's corners peeking out beside the disc's outline (both contours, so both kept) tilted it by
+    0.5 degree a frame (22 degrees over 33 frames tracked from the truth; 4.4 with every pair left out).
+    """
+    samples = sample_visible(model, camera, T_camera_model, step_px=step_px, max_samples=max_samples,
+                             occlusion_map=occlusion_map)
+    if model.planar or len(samples) < 2:
+        return samples
+    # No edge of a pair is taken for the one the image shows: none counts as the contour.
+    return samples.subset(~_crowded(samples, np.zeros(len(samples), bool), separation_px, step_px))
 
 
 @dataclass
@@ -122,11 +151,29 @@ def search_edges(level: EdgeImage, samples: EdgeSamples, range_px: int, hypothes
 
 
 @dataclass
+class PosePrior:
+    """A pose known before the frame and its covariance (6x6, the parametrisation of
+    ``RefineResult.covariance``), e.g. the last frame's result grown by the motion one frame may bring."""
+    T_camera_model: np.ndarray
+    covariance: np.ndarray
+
+    def information(self) -> np.ndarray:
+        return np.linalg.inv(self.covariance)
+
+    def offset(self, T: np.ndarray) -> np.ndarray:
+        """(6,) the left perturbation [t, w] that takes the prior's pose to ``T``."""
+        dR = T[:3, :3] @ self.T_camera_model[:3, :3].T
+        return np.concatenate([T[:3, 3] - dR @ self.T_camera_model[:3, 3], matrix_to_rotvec(dR)])
+
+
+@dataclass
 class RefineResult:
     T_camera_model: np.ndarray
     score: float            # fraction of visible model edge samples matched at full resolution
     n_samples: int
-    covariance: np.ndarray  # 6x6 of (translation, rotation) of the model frame, camera axes
+    # 6x6 of the left perturbation (translation, rotation about the camera origin), camera axes: of the edges
+    # alone, or with a prior the posterior.
+    covariance: np.ndarray
     residual_px: float      # robust RMS of the inlier edge distances
     # Matched samples, each weighted by how close its edge lies: a true pose's edges sit within a few
     # tenths of a pixel, edges a wrong pose happens to meet (texture, clutter) anywhere up to the
@@ -172,30 +219,46 @@ def _tukey_cost(r: np.ndarray, sigma: float) -> float:
 
 
 def _gauss_newton(camera, T, points_model, targets_ideal, normals_ideal, valid, floor_px, iterations,
-                  free=slice(None)):
+                  free=slice(None), prior: PosePrior | None = None):
     """Robust Levenberg-Marquardt over fixed edge hypotheses, on the pose parameters ``free`` selects.
 
     Each iteration every sample takes its hypothesis nearest the model; a step is kept
     only if the Tukey cost falls, so a coarse level full of wrong hypotheses cannot throw
     the pose away. ``targets_ideal`` (S, M, 2), ``normals_ideal`` (S, 2), ``valid`` (S, M).
+    With a ``prior``, its information (in edge residuals' units: times the noise sigma squared and
+    EDGE_ERROR_SHARING) adds to the normal matrix and its quadratic cost to the Tukey cost, whose
+    small-residual part is 3 / TUKEY_C^2 times the sum of squared residuals over sigma squared.
     """
     lam = 1e-3
+    information = None if prior is None else prior.information()[free][:, free]
+
+    def cost_of(T, r, sigma):
+        cost = _tukey_cost(r, sigma)
+        if information is not None:
+            x = prior.offset(T)[free]
+            cost += 3.0 / TUKEY_C ** 2 * EDGE_ERROR_SHARING * float(x @ information @ x)
+        return cost
+
     r, P = _residuals(camera, T, points_model, targets_ideal, normals_ideal, valid)
     for _ in range(iterations):
         weights, sigma = _tukey(r, floor_px)
         if np.count_nonzero(weights) < 6:
             break
-        cost = _tukey_cost(r, sigma)
+        cost = cost_of(T, r, sigma)
         J = _normal_jacobian(camera, P, normals_ideal)[:, free]
         Jw = J * weights[:, None]
         H = Jw.T @ J
         g = Jw.T @ r
+        if information is not None:
+            scale = EDGE_ERROR_SHARING * sigma ** 2
+            H = H + scale * information
+            g = g + scale * information @ prior.offset(T)[free]
         for _ in range(5):
             delta = np.zeros(6)
             delta[free] = -np.linalg.solve(H + np.diag(lam * np.diag(H) + 1e-12), g)
             candidate = make_transform(rotvec_to_matrix(delta[3:]), delta[:3]) @ T
             r_new, P_new = _residuals(camera, candidate, points_model, targets_ideal, normals_ideal, valid)
-            if _tukey_cost(r_new, sigma) <= cost:
+            if cost_of(candidate, r_new, sigma) <= cost:
                 T, r, P, lam = candidate, r_new, P_new, max(lam / 3, 1e-6)
                 break
             lam *= 8
@@ -208,12 +271,13 @@ def _gauss_newton(camera, T, points_model, targets_ideal, normals_ideal, valid, 
 
 def refine_pose(model: ObjectModel, camera: CameraModel, pyramid: EdgePyramid, T_camera_model: np.ndarray,
                 schedule=((1, 8), (0, 6), (0, 3)), step_px: float = 3.0, max_samples: int = 500,
-                iterations: int = 6) -> RefineResult | None:
+                iterations: int = 6, prior: PosePrior | None = None) -> RefineResult | None:
     """Refine a pose from a starting guess; ``schedule`` is (pyramid level, search range in level px[, dof]) passes.
 
     A pass with dof 4 moves the pose only in the image plane and depth (translation and
     rotation about the optical axis): a rough start (a detection) is first aligned in
-    2D, where wrong edge hypotheses cannot tilt it, then in full 6-DoF.
+    2D, where wrong edge hypotheses cannot tilt it, then in full 6-DoF. ``prior``: see the
+    module's docstring.
 
     Returns None when the model does not show (too few samples in the image).
     """
@@ -222,8 +286,7 @@ def refine_pose(model: ObjectModel, camera: CameraModel, pyramid: EdgePyramid, T
     occlusion = None if model.convex else self_occlusion_map(model, camera, T)
     for level_index, range_px, *dof in schedule:
         level = pyramid[level_index]
-        samples = sample_visible(model, camera, T, step_px=step_px, max_samples=max_samples, occlusion_map=occlusion,
-                                 separation_px=SEPARATION_PX / level.scale)
+        samples = resolvable_samples(model, camera, T, step_px, max_samples, occlusion, SEPARATION_PX / level.scale)
         if len(samples) < 12:
             return None
         offsets, found = search_edges(level, samples, range_px)
@@ -242,13 +305,16 @@ def refine_pose(model: ObjectModel, camera: CameraModel, pyramid: EdgePyramid, T
             targets_ideal, normals_ideal = targets, s.normals
         T = _gauss_newton(camera, T, s.points_model, targets_ideal, normals_ideal, found,
                           floor_px=0.5 / level.scale, iterations=iterations,
-                          free=IN_PLANE if dof and dof[0] == 4 else slice(None))
-    samples = sample_visible(model, camera, T, step_px=step_px, max_samples=max_samples, occlusion_map=occlusion,
-                             separation_px=SEPARATION_PX)
+                          free=IN_PLANE if dof and dof[0] == 4 else slice(None), prior=prior)
+    samples = resolvable_samples(model, camera, T, step_px, max_samples, occlusion, SEPARATION_PX)
     if len(samples) < 12:
         return None
     score, support, residual, H, sigma = _score(camera, pyramid[0], samples, T)
-    cov = np.linalg.pinv(H) * sigma ** 2 if H is not None else np.full((6, 6), np.nan)
+    if prior is not None:
+        # The posterior: the prior's information with the edges' (none when no edge matched).
+        cov = np.linalg.inv(prior.information() + (0 if H is None else H / (EDGE_ERROR_SHARING * sigma ** 2)))
+    else:
+        cov = np.linalg.pinv(H) * EDGE_ERROR_SHARING * sigma ** 2 if H is not None else np.full((6, 6), np.nan)
     return RefineResult(T, score, len(samples), cov, residual, support)
 
 

@@ -7,7 +7,7 @@ from ar_tracking.camera.model import CameraModel
 from ar_tracking.geometry.transforms import invert_transform, make_transform, rotation_angle_deg
 from ar_tracking.markerless.detect import Detector
 from ar_tracking.markerless.model import ModelError, ObjectModel
-from ar_tracking.markerless.refine import EdgePyramid, covariance_at_point, edge_pyramid, refine_pose
+from ar_tracking.markerless.refine import EdgePyramid, PosePrior, covariance_at_point, edge_pyramid, refine_pose
 
 
 @dataclass
@@ -42,21 +42,33 @@ class ObjectTracker:
     A detection's score is the best of many refined candidates, so a wrong pose can reach it
     by chance; the refinements of the next ``confirm_frames`` frames, each on its own image,
     must reach the detector's ``min_score`` as well before the object is reported tracked.
+
+    From one tracked frame to the next, the last pose and its covariance, grown by the motion a
+    frame may bring (``motion_sigma_m`` of the reference point, ``motion_sigma_deg`` of
+    rotation, one sigma each), are the refinement's prior (``refine.PosePrior``). After a
+    detection or ``init_pose`` there is none: their poses' errors are not known.
     """
 
     def __init__(self, model: ObjectModel, camera: CameraModel, detector: Detector | None = None,
                  min_score: float = 0.5, search_range_px: int = 6, detect_every_n_frames: int = 1,
-                 confirm_frames: int = 1, detect_budget: int | None = None):
+                 confirm_frames: int = 1, detect_budget: int | None = None, motion_sigma_m: float = 0.02,
+                 motion_sigma_deg: float = 2.0):
         if detect_every_n_frames < 1 or confirm_frames < 0 or (detect_budget is not None and detect_budget < 1):
             raise ModelError(f'{model.path}: detect_every_n_frames and detect_budget must be at least 1 and '
                              f'confirm_frames at least 0, got {detect_every_n_frames}, {detect_budget} and '
                              f'{confirm_frames}')
+        if motion_sigma_m <= 0 or motion_sigma_deg <= 0:
+            raise ModelError(f'{model.path}: motion_sigma_m and motion_sigma_deg must be positive, got '
+                             f'{motion_sigma_m} and {motion_sigma_deg}')
         self.model, self.camera, self.detector = model, camera, detector
         self.min_score = min_score
         self.search_range_px = search_range_px
         self.detect_every_n_frames = int(detect_every_n_frames)
         self.confirm_frames = int(confirm_frames)
         self.detect_budget = detect_budget
+        self._motion = np.diag([motion_sigma_m ** 2] * 3 + [np.radians(motion_sigma_deg) ** 2] * 3)
+        # Covariance of T_camera_model (refine's parametrisation) while it comes from tracking, else None.
+        self._covariance = None
         self._search = None
         # Whether the pose tracked came from the detector, whose range it must then stay in.
         self._in_range_only = False
@@ -68,15 +80,26 @@ class ObjectTracker:
 
     def init_pose(self, T_camera_model: np.ndarray) -> None:
         self.T_camera_model = np.asarray(T_camera_model, float)
+        self._covariance = None
         self._to_confirm = 0
         self._in_range_only = False
+
+    def _prior(self) -> PosePrior | None:
+        if self._covariance is None:
+            return None
+        T = self.T_camera_model
+        reference = T[:3, :3] @ self.model.reference_point + T[:3, 3]
+        # The motion is the reference point's; at the camera origin, which the rotation turns about in
+        # refine's parametrisation, it is dt = dp + [p]x dw: covariance_at_point to -p.
+        return PosePrior(T, self._covariance + covariance_at_point(self._motion, -reference))
 
     def update(self, pyramid: EdgePyramid) -> ObjectState:
         result = None
         if self.T_camera_model is not None:
             # Beyond a few pixels of motion per frame, start one pyramid level up.
             first = (0, self.search_range_px) if self.search_range_px <= 6 else (1, -(-self.search_range_px // 2))
-            result = refine_pose(self.model, self.camera, pyramid, self.T_camera_model, schedule=(first, (0, 3)))
+            result = refine_pose(self.model, self.camera, pyramid, self.T_camera_model, schedule=(first, (0, 3)),
+                                 prior=self._prior())
             threshold = self.detector.min_score if self._to_confirm else self.min_score
             # A detected pose that drifts out of the detector's range is one the object is known not to have
             # (the turn of a symmetric part that the edges barely pin): it is dropped and searched for again.
@@ -95,12 +118,17 @@ class ObjectTracker:
                 self._to_confirm = self.confirm_frames if result is not None else 0
                 self._in_range_only = True
             self._untracked_frames += 1
+            self._covariance = None
+        elif result is not None:
+            # No edge matched at the end (NaN): nothing known to carry on.
+            self._covariance = result.covariance if np.all(np.isfinite(result.covariance)) else None
         # 'searching' until a first match; once tracked, a frame without a match, or with a detection not
         # confirmed yet, is 'lost'.
         unconfirmed = 'searching' if self.state == 'searching' and self.detector is not None else 'lost'
         if result is None:
             self.state = unconfirmed
             self.T_camera_model = None
+            self._covariance = None
             return ObjectState(self.model.name, self.state)
         self.T_camera_model = result.T_camera_model
         if self._to_confirm:
