@@ -40,6 +40,9 @@ nodes:
       detect_every_n_frames: 1
       detect_budget: 3
       detect_min_score: 0.75
+      # The tool turns at most 0.72 deg a frame relative to the camera in this scenario (median 0.44): a tighter
+      # motion prior than the default 2 deg holds its turn about the axis while the end-on view hides it.
+      motion_sigma_deg: 1.0
       image_transport: compressed
   - executable: imu_ekf
     param_files: [imu_ekf.yaml]

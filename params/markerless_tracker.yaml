@@ -10,6 +10,8 @@ markerless_tracker:
     detect_every_n_frames: 20
     detect_budget: 0
     detect_effort: fast
+    motion_sigma_m: 0.02
+    motion_sigma_deg: 2.0
     longitude_deg: [-30.0, 30.0]
     latitude_deg: [-30.0, 30.0]
     roll_deg: [-180.0, 180.0]

@@ -63,6 +63,11 @@ class MarkerlessTrackerNode(DiagnosedNode):
         self.detect_budget = declare(self, 'detect_budget', 0, 'Candidates a detection attempt refines; the next '
                                      'attempt goes on with the rest (0: all at once)', low=0, high=1000,
                                      read_only=True) or None
+        self.motion_sigma_m = declare(self, 'motion_sigma_m', 0.02, 'Tracking prior: motion of an object\'s reference '
+                                      'point from one frame to the next (one sigma), m', low=1e-5, high=10.0,
+                                      read_only=True)
+        self.motion_sigma_deg = declare(self, 'motion_sigma_deg', 2.0, 'Tracking prior: rotation of an object from one '
+                                        'frame to the next (one sigma), deg', low=0.01, high=180.0, read_only=True)
         self.pose_range = PoseRange(
             longitude_deg=tuple(declare(self, 'longitude_deg', [-30.0, 30.0], 'Detection: longitude range, deg',
                                         read_only=True)),
@@ -127,7 +132,8 @@ class MarkerlessTrackerNode(DiagnosedNode):
                                                                              progress=False), self.detect_min_score,
                                                                 effort=self.detect_effort),
                                       self.min_score, detect_every_n_frames=self.detect_every,
-                                      detect_budget=self.detect_budget) for m in self.models]
+                                      detect_budget=self.detect_budget, motion_sigma_m=self.motion_sigma_m,
+                                      motion_sigma_deg=self.motion_sigma_deg) for m in self.models]
             self.tracker = MultiTracker(trackers)
         except ArTrackingError as exc:
             self.reject('configuration', exc)
