@@ -13,6 +13,7 @@ import os
 for _var in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
     os.environ[_var] = '1'
 
+import argparse  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
 
@@ -57,15 +58,21 @@ HALF_TURNS = [np.diag([1.0, -1, -1]), np.diag([-1.0, 1, -1]), np.diag([-1.0, -1,
 SYMMETRIES = {'tool': [np.eye(3), HALF_TURNS[0]], 'box': [np.eye(3)] + HALF_TURNS}
 
 
+def random_pose(rng: np.random.Generator) -> np.ndarray:
+    """T_camera_model inside the detection range of main(): 0.9-2.3 m, within 25 degrees of the reference
+    orientation out of plane, any roll, the object anywhere in the middle of the image."""
+    d = rng.uniform(0.9, 2.3)
+    R = matrix_from_rpy(*np.radians([30 + rng.uniform(-25, 25), 30 + rng.uniform(-25, 25), rng.uniform(-180, 180)]))
+    return make_transform(R, [rng.uniform(-0.1, 0.1) * d, rng.uniform(-0.08, 0.08) * d, d])
+
+
 def detection_trials(model, detector, background, trials: int = 10):
     """Median CPU s, poses found, their rotation errors (deg) and the scenes, over random poses of the range."""
     rng = np.random.default_rng(1)
     cpu, found, rotation_errors, scenes = [], 0, [], []
     for _ in range(trials):
-        d = rng.uniform(0.9, 2.3)
-        R = matrix_from_rpy(*np.radians([30 + rng.uniform(-25, 25), 30 + rng.uniform(-25, 25),
-                                         rng.uniform(-180, 180)]))
-        T = make_transform(R, [rng.uniform(-0.1, 0.1) * d, rng.uniform(-0.08, 0.08) * d, d])
+        T = random_pose(rng)
+        d = T[2, 3]
         frame = render_frame(CAMERA, [SceneObject(model.vertices, model.faces, T)], background, rng=rng)
         scenes.append(frame)
         with Clock() as clock:
@@ -85,6 +92,10 @@ def false_detections(detector, frames: int = 10) -> int:
 
 
 def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--trials', type=int, default=10,
+                        help='random poses per subject and object-free frames (default 10); more for a tighter rate')
+    trials = parser.parse_args().trials
     cv2.setNumThreads(1)
     path = os.path.join(tempfile.mkdtemp(), 'tool.stl')
     tool_mesh().export(path)
@@ -118,13 +129,13 @@ def main():
             detector = Detector(subject, CAMERA, shape)
         print(f'training {subject.name}: {len(shape.views)} views -> {detector.n_templates} templates in '
               f'{clock.cpu:.2f} s CPU')
-        detect_s, found, rotation_errors, scenes = detection_trials(subject, detector, background)
+        detect_s, found, rotation_errors, scenes = detection_trials(subject, detector, background, trials)
         print(f'detection of {subject.name} over the full range: median {detect_s:.3f} s CPU per image (target '
               f'<= 0.3 s); {found}/{len(scenes)} found within 1 % of the distance, rotation error of those median '
               f'{np.median(rotation_errors):.1f} deg, max {np.max(rotation_errors):.1f} deg; '
-              f'{false_detections(detector)}/10 frames without the object give a pose')
+              f'{false_detections(detector, trials)}/{trials} frames without the object give a pose')
         thorough_s, thorough_found, _, _ = detection_trials(
-            subject, Detector(subject, CAMERA, shape, effort='thorough'), background)
+            subject, Detector(subject, CAMERA, shape, effort='thorough'), background, trials)
         print(f'  effort thorough (as in the demo): median {thorough_s:.3f} s CPU, {thorough_found}/{len(scenes)} found')
 
     # Baseline (on the last subject, the box): matchTemplate of each trained view's edge template on the Canny

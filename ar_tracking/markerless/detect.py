@@ -108,10 +108,14 @@ class SearchEffort:
 
 # 'fast' is sized for the 0.3 s target over +-30 deg / full roll / 0.8-2.5 m (bench/bench_markerless.py: the
 # box within it, the tool at its margin); 'thorough', about twice as slow, keeps twice the matches at every
-# stage, for scenes where clutter outscores the object at the template stages.
+# stage, for scenes where clutter outscores the object at the template stages. The quick refinement aligns a
+# candidate in the image plane and depth at level 1, then frees the tilts only at full resolution: at level 1
+# a thin part's tilt and depth are barely fixed by its blurred edges and a 6-DoF pass there slides along them
+# (from the true pose of the bench's tool, by more than 1 % of the distance in about half the poses), which
+# also left the support that ranks the candidates to a pose that was not yet at its best.
 EFFORTS = {
-    'fast': SearchEffort(3, 150, 2, 20, 8, 8, 2, ((2, 6, 4), (1, 4, 4), (1, 3)), 2),
-    'thorough': SearchEffort(2, 300, 3, 40, 24, 12, 4, ((2, 6, 4), (1, 4, 4), (1, 4), (1, 3)), 3),
+    'fast': SearchEffort(3, 150, 2, 20, 8, 8, 2, ((1, 6, 4), (0, 3)), 2),
+    'thorough': SearchEffort(2, 300, 3, 40, 24, 12, 4, ((1, 6, 4), (0, 4), (0, 3)), 3),
 }
 
 
@@ -253,29 +257,35 @@ def _ridge(mag: np.ndarray, angle: np.ndarray) -> np.ndarray:
     return out
 
 
-def _orientation_responses(level: EdgeImage, spread_px: int = SPREAD_PX, thin: bool = False) -> np.ndarray:
-    """(N_BINS, H, W) uint8: 255 x the best |cos| between each bin and the spread image orientations, an
-    orientation r pixels away counting SPREAD_WEIGHTS[r] as much as one in place (bytes: the finer checks
-    gather millions of them, cheaper than floats).
+def _orientation_votes(level: EdgeImage, thin: bool = False) -> list:
+    """Per bin, uint8 1 where an image point of that orientation bin votes.
 
-    Without the fall-off, near the object (or any dense clutter) every template would score
-    ~1 within the spread and the right one could not outrank its neighbours in view and roll.
-    ``thin`` keeps only the edges' ridges: a blurred edge votes over several pixels across,
-    which lets a template a pixel or two off (a neighbouring view) match as well as the right one.
+    A dull object on a plain floor has weak edges, a textured scene strong ones everywhere: the
+    threshold follows the image, between MIN_VOTE_GRADIENT and VOTE_GRADIENT. ``thin`` keeps only
+    the edges' ridges: a blurred edge votes over several pixels across, which lets a template a
+    pixel or two off (a neighbouring view) match as well as the right one.
     """
-    mag = np.sqrt(level.gx ** 2 + level.gy ** 2)
-    angle = np.mod(np.arctan2(level.gy, level.gx), np.pi)
+    mag, angle = cv2.cartToPolar(level.gx, level.gy)
+    angle = np.mod(angle, np.pi)
     bins = np.minimum((angle / np.pi * N_BINS).astype(np.int32), N_BINS - 1)
-    # A dull object on a plain floor has weak edges, a textured scene strong ones everywhere: the
-    # threshold follows the image, between MIN_VOTE_GRADIENT and VOTE_GRADIENT.
     strong = mag >= np.clip(np.percentile(mag, VOTE_PERCENTILE), MIN_VOTE_GRADIENT, VOTE_GRADIENT)
     if thin:
         strong &= _ridge(mag, angle)
-    votes = [((bins == b) & strong).astype(np.uint8) for b in range(N_BINS)]
+    return [((bins == b) & strong).astype(np.uint8) for b in range(N_BINS)]
+
+
+def _orientation_responses(votes: list, spread_px: int = SPREAD_PX) -> np.ndarray:
+    """(N_BINS, H, W) uint8: 255 x the best |cos| between each bin and the spread voting orientations
+    (``_orientation_votes``), an orientation r pixels away counting SPREAD_WEIGHTS[r] as much as one in
+    place (bytes: the finer checks gather millions of them, cheaper than floats).
+
+    Without the fall-off, near the object (or any dense clutter) every template would score
+    ~1 within the spread and the right one could not outrank its neighbours in view and roll.
+    """
     out = None
     for radius in range(spread_px + 1):
         kernel = np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)
-        mask = np.zeros(mag.shape, np.uint8)
+        mask = np.zeros(votes[0].shape, np.uint8)
         for b in range(N_BINS):
             mask |= (cv2.dilate(votes[b], kernel) if radius else votes[b]) << b
         response = np.take(_RESPONSE_LUTS[radius], mask, axis=1)
@@ -372,6 +382,14 @@ def _best_shifted_mean(flat: np.ndarray, index: np.ndarray, width: int, radius: 
         dy, dx = divmod(k, side)
         out[..., k] = flat[index + ((dy - radius) * width + dx - radius)].sum(axis=-1, dtype=np.int32)
     return out * np.float32(1.0 / (255 * index.shape[-1]))
+
+
+def _thin_votes(pyramid, level: int, cache: dict) -> list:
+    """The thinned votes of a pyramid level, kept in ``cache``: a level's finer check and last check share them."""
+    key = ('votes', level)
+    if key not in cache:
+        cache[key] = _orientation_votes(pyramid[level], thin=True)
+    return cache[key]
 
 
 def _padded_flat(response: np.ndarray, pad: int) -> tuple:
@@ -519,7 +537,8 @@ class Detector:
         fine_responses = {}
         found = []   # per level: (finer score, full-resolution pixel, level, template, position at the finer level)
         for level, (keys, rows, params, pad) in self._sparse.items():
-            response = _orientation_responses(pyramid[level]).astype(np.float32) * np.float32(1 / 255)
+            response = (_orientation_responses(_orientation_votes(pyramid[level])).astype(np.float32)
+                        * np.float32(1 / 255))
             _, H, W = response.shape
             ys, xs = np.mgrid[0:H:self.effort.grid_step_px, 0:W:self.effort.grid_step_px]
             # Only where edges are dense enough for a template to land: most of the image is background.
@@ -546,8 +565,8 @@ class Detector:
             t, position = pairs // n_p, pairs % n_p
             *_, fine, step = self._fine[level]
             if fine not in fine_responses:
-                fine_responses[fine] = _padded_flat(_orientation_responses(pyramid[fine], spread_px=1, thin=True),
-                                                    self._fine_pad)
+                fine_responses[fine] = _padded_flat(_orientation_responses(_thin_votes(pyramid, fine, fine_responses),
+                                                                           spread_px=1), self._fine_pad)
             flat, padded_shape = fine_responses[fine]
             offsets = self._flat_offsets(level, padded_shape, self._fine_pad)
             base = step * (ys[position] * padded_shape[1] + xs[position])
@@ -611,7 +630,7 @@ class Detector:
         level = max(fine - 1, 0)
         key = ('descend', level)
         if key not in responses:
-            responses[key] = _padded_flat(_orientation_responses(pyramid[level], spread_px=0, thin=True),
+            responses[key] = _padded_flat(_orientation_responses(_thin_votes(pyramid, level, responses), spread_px=0),
                                           self._fine_pad)
         flat, (Hp, Wp) = responses[key]
         views = self._children[view_index]
