@@ -58,8 +58,7 @@ def sample_visible(model: ObjectModel, camera: CameraModel, T_camera_model: np.n
 
     For a non-convex model, ``occlusion_map`` (from ``self_occlusion_map()``, at a nearby pose)
     saves rendering the model's depth again. With ``separation_px``, samples of parallel edges
-    closer together than that are left out, except those of occluding contours (see
-    ``_crowded``).
+    closer together than that are left out, of both edges (see ``_crowded``).
     """
     silhouette, crease_shown = _edge_kinds(model, T_camera_model)
     edges = np.nonzero(silhouette | crease_shown)[0]
@@ -109,20 +108,23 @@ def sample_visible(model: ObjectModel, camera: CameraModel, T_camera_model: np.n
     normals = np.stack([-direction[:, 1], direction[:, 0]], 1) / np.maximum(norm, 1e-12)
     samples = EdgeSamples(points[ok], pixels[ok], normals[ok], edges[owner][ok])
     if separation_px > 0 and not model.planar and len(samples) > 1:
-        contour = silhouette | (model.edge_faces[:, 1] < 0)
-        samples = samples.subset(~_crowded(samples, contour[samples.edge_index], separation_px, step))
+        samples = samples.subset(~_crowded(samples, separation_px, step))
     return samples
 
 
-def _crowded(samples: EdgeSamples, contour: np.ndarray, separation_px: float, step_px: float) -> np.ndarray:
+def _crowded(samples: EdgeSamples, separation_px: float, step_px: float) -> np.ndarray:
     """(S,) True for samples of an edge that runs beside a parallel one closer than ``separation_px``.
 
-    Blurred, two such edges make one image edge, which the outer (an occluding contour, the
-    strong one against the background) dominates: a crease just inside it (the near rim of a
-    thin flange seen from afar) would take the contour's edge for its own and pull the model
-    outwards, i.e. nearer. Beside a contour only the contour stays; two creases both go.
-    Side by side means a sample of the other edge within half a sampling step along the edge,
-    so the neighbours along one curve (a step apart) are not taken for a second edge.
+    Blurred, two such edges make one image edge lying anywhere between them, as their contrasts
+    (which the model does not know) have it, so neither is trusted. Keeping the occluding contour of
+    the pair, the one that stands against the background, misleads as often: on the demo's tool the
+    disc's near rim is a contour against the tool's own base, 0.2-1.5 px outside the top-face crease
+    whose step the image shows, and its samples found that edge 0.7 px inwards (median, at the true
+    pose); seen down its axis, the base's corners peeking out beside the disc's outline (both
+    contours) tilted it by 0.5 degree a frame (22 degrees over 33 frames tracked from the truth, 4.4
+    with every pair left out). Side by side means a sample of the other edge within half a sampling
+    step along the edge, so the neighbours along one curve (a step apart) are not taken for a
+    second edge.
     """
     i, j = cKDTree(samples.pixels).query_pairs(float(np.hypot(separation_px, 0.5 * step_px)),
                                                output_type='ndarray').T
@@ -132,10 +134,9 @@ def _crowded(samples: EdgeSamples, contour: np.ndarray, separation_px: float, st
     along = np.abs(n[:, 0] * d[:, 1] - n[:, 1] * d[:, 0])
     side = ((samples.edge_index[i] != samples.edge_index[j]) & (across < separation_px) & (along <= 0.5 * step_px)
             & (np.abs(np.einsum('ij,ij->i', n, samples.normals[j])) >= _PARALLEL_COS))
-    i, j = i[side], j[side]
     crowded = np.zeros(len(samples), bool)
-    crowded[i[~contour[i]]] = True
-    crowded[j[~contour[j]]] = True
+    crowded[i[side]] = True
+    crowded[j[side]] = True
     return crowded
 
 

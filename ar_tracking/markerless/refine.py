@@ -10,7 +10,7 @@ stop pulling. Coarse-to-fine over an image pyramid widens the capture range. Whi
 normal equations: a direction the edges barely fix (the turn of a part about its axis of symmetry)
 stays where it was instead of following the one or two edges that see it, and the covariance
 returned is the posterior's, so it grows while that direction is unseen. Model edges
-running side by side closer than the level's blur are left out, all of them (``resolvable_samples``):
+running side by side closer than the level's blur are left out, all of them (``edges.sample_visible``):
 the image shows them as one edge lying anywhere between them, as their contrasts have it.
 """
 from dataclasses import dataclass
@@ -20,7 +20,7 @@ import numpy as np
 
 from ar_tracking.camera.model import CameraModel
 from ar_tracking.geometry.transforms import matrix_to_rotvec, rotvec_to_matrix, make_transform, skew
-from ar_tracking.markerless.edges import EdgeSamples, _crowded, sample_visible, self_occlusion_map
+from ar_tracking.markerless.edges import EdgeSamples, sample_visible, self_occlusion_map
 from ar_tracking.markerless.model import ObjectModel
 
 # |cos| between the image gradient and the expected edge normal for a match (30 degrees).
@@ -49,26 +49,6 @@ SEPARATION_PX = 2.5
 # the demo's tool rendered by the simulator (63 frames, each refined from the previous true pose): median
 # NEES 20.5 of the plain covariance where chi-square with 6 dof has 5.35.
 EDGE_ERROR_SHARING = 4.0
-
-
-def resolvable_samples(model: ObjectModel, camera: CameraModel, T_camera_model: np.ndarray, step_px: float,
-                       max_samples: int, occlusion_map, separation_px: float) -> EdgeSamples:
-    """The visible edge samples but those of parallel edges closer than ``separation_px``, every one of them.
-
-    Which of two such edges the single image edge follows depends on contrasts the model does not
-    know, and keeping the occluding contour of the pair (``sample_visible``'s choice, for when it
-    stands against the background) misleads as often: on the demo's tool, the disc's near rim is a
-    contour against the tool's own base, 0.2-1.5 px outside the top-face crease whose step the image
-    shows, and its samples found that edge 0.7 px inwards (median, at the true pose); seen down its axis,
-    the base's corners peeking out beside the disc's outline (both contours, so both kept) tilted it by
-    0.5 degree a frame (22 degrees over 33 frames tracked from the truth; 4.4 with every pair left out).
-    """
-    samples = sample_visible(model, camera, T_camera_model, step_px=step_px, max_samples=max_samples,
-                             occlusion_map=occlusion_map)
-    if model.planar or len(samples) < 2:
-        return samples
-    # No edge of a pair is taken for the one the image shows: none counts as the contour.
-    return samples.subset(~_crowded(samples, np.zeros(len(samples), bool), separation_px, step_px))
 
 
 @dataclass
@@ -286,7 +266,7 @@ def refine_pose(model: ObjectModel, camera: CameraModel, pyramid: EdgePyramid, T
     occlusion = None if model.convex else self_occlusion_map(model, camera, T)
     for level_index, range_px, *dof in schedule:
         level = pyramid[level_index]
-        samples = resolvable_samples(model, camera, T, step_px, max_samples, occlusion, SEPARATION_PX / level.scale)
+        samples = sample_visible(model, camera, T, step_px, max_samples, occlusion, SEPARATION_PX / level.scale)
         if len(samples) < 12:
             return None
         offsets, found = search_edges(level, samples, range_px)
@@ -306,7 +286,7 @@ def refine_pose(model: ObjectModel, camera: CameraModel, pyramid: EdgePyramid, T
         T = _gauss_newton(camera, T, s.points_model, targets_ideal, normals_ideal, found,
                           floor_px=0.5 / level.scale, iterations=iterations,
                           free=IN_PLANE if dof and dof[0] == 4 else slice(None), prior=prior)
-    samples = resolvable_samples(model, camera, T, step_px, max_samples, occlusion, SEPARATION_PX)
+    samples = sample_visible(model, camera, T, step_px, max_samples, occlusion, SEPARATION_PX)
     if len(samples) < 12:
         return None
     score, support, residual, H, sigma = _score(camera, pyramid[0], samples, T)
