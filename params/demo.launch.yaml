@@ -40,9 +40,13 @@ nodes:
       detect_every_n_frames: 1
       detect_budget: 3
       detect_min_score: 0.75
-      # The tool turns at most 0.72 deg a frame relative to the camera in this scenario (median 0.44): a tighter
-      # motion prior than the default 2 deg holds its turn about the axis while the end-on view hides it.
+      # The tool turns at most 0.72 deg a frame relative to the camera in this scenario (median 0.44), and that
+      # turn changes by at most 0.03 deg from one frame to the next (its reference point's motion by 0.65 mm):
+      # the camera glides. The prior's velocity, learnt while the base shows, carries the turn about the axis
+      # through the end-on view, where the edges barely fix it.
       motion_sigma_deg: 1.0
+      acceleration_sigma_m: 0.002
+      acceleration_sigma_deg: 0.1
       image_transport: compressed
   - executable: imu_ekf
     param_files: [imu_ekf.yaml]

@@ -12,6 +12,8 @@ markerless_tracker:
     detect_effort: fast
     motion_sigma_m: 0.02
     motion_sigma_deg: 2.0
+    acceleration_sigma_m: 0.005
+    acceleration_sigma_deg: 0.5
     longitude_deg: [-30.0, 30.0]
     latitude_deg: [-30.0, 30.0]
     roll_deg: [-180.0, 180.0]

@@ -4,7 +4,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ar_tracking.camera.model import CameraModel
-from ar_tracking.geometry.transforms import invert_transform, make_transform, rotation_angle_deg
+from ar_tracking.geometry.transforms import invert_transform, make_transform, rotation_angle_deg, rotvec_to_matrix
 from ar_tracking.markerless.detect import Detector
 from ar_tracking.markerless.model import ModelError, ObjectModel
 from ar_tracking.markerless.refine import EdgePyramid, PosePrior, covariance_at_point, edge_pyramid, refine_pose
@@ -43,23 +43,31 @@ class ObjectTracker:
     by chance; the refinements of the next ``confirm_frames`` frames, each on its own image,
     must reach the detector's ``min_score`` as well before the object is reported tracked.
 
-    From one tracked frame to the next, the last pose and its covariance, grown by the motion a
-    frame may bring (``motion_sigma_m`` of the reference point, ``motion_sigma_deg`` of
-    rotation, one sigma each), are the refinement's prior (``refine.PosePrior``). After a
-    detection or ``init_pose`` there is none: their poses' errors are not known.
+    From one tracked frame to the next the pose moves at a constant velocity (the per-frame motion
+    of T_camera_model, a left increment as in ``refine``), which changes by ``acceleration_sigma_m``
+    (of the reference point) and ``acceleration_sigma_deg`` a frame (one sigma): a Kalman filter of
+    pose and velocity whose prediction, pose and covariance, is the refinement's start and prior
+    (``refine.PosePrior``). A direction the edges barely fix (the turn of a symmetric part about its
+    axis) thus goes on turning as it did while it was seen, where a constant pose would fall behind
+    the camera's motion. The velocity starts at zero with ``motion_sigma_m`` and ``motion_sigma_deg``
+    (the motion a frame may bring) from the first tracked pose that has a covariance; after a
+    detection or ``init_pose`` there is no prior (their poses' errors are not known), and a lost
+    object starts afresh.
     """
 
     def __init__(self, model: ObjectModel, camera: CameraModel, detector: Detector | None = None,
                  min_score: float = 0.5, search_range_px: int = 6, detect_every_n_frames: int = 1,
                  confirm_frames: int = 1, detect_budget: int | None = None, motion_sigma_m: float = 0.02,
-                 motion_sigma_deg: float = 2.0):
+                 motion_sigma_deg: float = 2.0, acceleration_sigma_m: float = 0.005,
+                 acceleration_sigma_deg: float = 0.5):
         if detect_every_n_frames < 1 or confirm_frames < 0 or (detect_budget is not None and detect_budget < 1):
             raise ModelError(f'{model.path}: detect_every_n_frames and detect_budget must be at least 1 and '
                              f'confirm_frames at least 0, got {detect_every_n_frames}, {detect_budget} and '
                              f'{confirm_frames}')
-        if motion_sigma_m <= 0 or motion_sigma_deg <= 0:
-            raise ModelError(f'{model.path}: motion_sigma_m and motion_sigma_deg must be positive, got '
-                             f'{motion_sigma_m} and {motion_sigma_deg}')
+        if min(motion_sigma_m, motion_sigma_deg, acceleration_sigma_m, acceleration_sigma_deg) <= 0:
+            raise ModelError(f'{model.path}: motion_sigma_m, motion_sigma_deg, acceleration_sigma_m and '
+                             f'acceleration_sigma_deg must be positive, got {motion_sigma_m}, {motion_sigma_deg}, '
+                             f'{acceleration_sigma_m} and {acceleration_sigma_deg}')
         self.model, self.camera, self.detector = model, camera, detector
         self.min_score = min_score
         self.search_range_px = search_range_px
@@ -67,7 +75,10 @@ class ObjectTracker:
         self.confirm_frames = int(confirm_frames)
         self.detect_budget = detect_budget
         self._motion = np.diag([motion_sigma_m ** 2] * 3 + [np.radians(motion_sigma_deg) ** 2] * 3)
-        # Covariance of T_camera_model (refine's parametrisation) while it comes from tracking, else None.
+        self._acceleration = np.diag([acceleration_sigma_m ** 2] * 3 + [np.radians(acceleration_sigma_deg) ** 2] * 3)
+        # While the pose comes from tracking: its velocity (6,) and the 12x12 covariance of pose and velocity
+        # (refine's parametrisation); else None.
+        self._velocity = None
         self._covariance = None
         self._search = None
         # Whether the pose tracked came from the detector, whose range it must then stay in.
@@ -80,26 +91,56 @@ class ObjectTracker:
 
     def init_pose(self, T_camera_model: np.ndarray) -> None:
         self.T_camera_model = np.asarray(T_camera_model, float)
-        self._covariance = None
+        self._velocity = self._covariance = None
         self._to_confirm = 0
         self._in_range_only = False
 
-    def _prior(self) -> PosePrior | None:
+    def _at_camera_origin(self, covariance: np.ndarray, T: np.ndarray) -> np.ndarray:
+        """A motion of the reference point, at the camera origin, which the rotation turns about in refine's
+        parametrisation: dt = dp + [p]x dw, covariance_at_point to -p."""
+        return covariance_at_point(covariance, -(T[:3, :3] @ self.model.reference_point + T[:3, 3]))
+
+    def _predict(self) -> tuple[PosePrior, np.ndarray] | None:
+        """The pose one frame on (pose + velocity, velocity + acceleration) as a prior, and the 12x12 covariance."""
         if self._covariance is None:
             return None
-        T = self.T_camera_model
-        reference = T[:3, :3] @ self.model.reference_point + T[:3, 3]
-        # The motion is the reference point's; at the camera origin, which the rotation turns about in
-        # refine's parametrisation, it is dt = dp + [p]x dw: covariance_at_point to -p.
-        return PosePrior(T, self._covariance + covariance_at_point(self._motion, -reference))
+        v = self._velocity
+        T = make_transform(rotvec_to_matrix(v[3:]), v[:3]) @ self.T_camera_model
+        F = np.eye(12)
+        F[:6, 6:] = np.eye(6)
+        P = F @ self._covariance @ F.T
+        P[6:, 6:] += self._at_camera_origin(self._acceleration, T)
+        return PosePrior(T, P[:6, :6]), P
+
+    def _filter(self, result, predicted) -> None:
+        """Pose and velocity after the refinement, whose pose and covariance are the posterior of the pose alone:
+        the velocity follows through its covariance with the pose, p(v | z) = E[p(v | pose)] under the posterior."""
+        covariance = result.covariance
+        if not np.all(np.isfinite(covariance)):
+            # No edge matched at the end: nothing known to carry on.
+            self._velocity = self._covariance = None
+        elif predicted is None:
+            self._velocity = np.zeros(6)
+            self._covariance = np.zeros((12, 12))
+            self._covariance[:6, :6] = covariance
+            self._covariance[6:, 6:] = self._at_camera_origin(self._motion, result.T_camera_model)
+        else:
+            prior, P = predicted
+            gain = np.linalg.solve(P[:6, :6], P[:6, 6:]).T
+            self._velocity = self._velocity + gain @ prior.offset(result.T_camera_model)
+            cross = gain @ covariance
+            self._covariance = np.block([[covariance, cross.T],
+                                         [cross, P[6:, 6:] - gain @ P[:6, 6:] + cross @ gain.T]])
 
     def update(self, pyramid: EdgePyramid) -> ObjectState:
-        result = None
+        result = predicted = None
         if self.T_camera_model is not None:
             # Beyond a few pixels of motion per frame, start one pyramid level up.
             first = (0, self.search_range_px) if self.search_range_px <= 6 else (1, -(-self.search_range_px // 2))
-            result = refine_pose(self.model, self.camera, pyramid, self.T_camera_model, schedule=(first, (0, 3)),
-                                 prior=self._prior())
+            predicted = self._predict()
+            start = self.T_camera_model if predicted is None else predicted[0].T_camera_model
+            result = refine_pose(self.model, self.camera, pyramid, start, schedule=(first, (0, 3)),
+                                 prior=None if predicted is None else predicted[0])
             threshold = self.detector.min_score if self._to_confirm else self.min_score
             # A detected pose that drifts out of the detector's range is one the object is known not to have
             # (the turn of a symmetric part that the edges barely pin): it is dropped and searched for again.
@@ -118,17 +159,16 @@ class ObjectTracker:
                 self._to_confirm = self.confirm_frames if result is not None else 0
                 self._in_range_only = True
             self._untracked_frames += 1
-            self._covariance = None
+            self._velocity = self._covariance = None
         elif result is not None:
-            # No edge matched at the end (NaN): nothing known to carry on.
-            self._covariance = result.covariance if np.all(np.isfinite(result.covariance)) else None
+            self._filter(result, predicted)
         # 'searching' until a first match; once tracked, a frame without a match, or with a detection not
         # confirmed yet, is 'lost'.
         unconfirmed = 'searching' if self.state == 'searching' and self.detector is not None else 'lost'
         if result is None:
             self.state = unconfirmed
             self.T_camera_model = None
-            self._covariance = None
+            self._velocity = self._covariance = None
             return ObjectState(self.model.name, self.state)
         self.T_camera_model = result.T_camera_model
         if self._to_confirm:

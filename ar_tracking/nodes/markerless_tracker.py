@@ -64,10 +64,17 @@ class MarkerlessTrackerNode(DiagnosedNode):
                                      'attempt goes on with the rest (0: all at once)', low=0, high=1000,
                                      read_only=True) or None
         self.motion_sigma_m = declare(self, 'motion_sigma_m', 0.02, 'Tracking prior: motion of an object\'s reference '
-                                      'point from one frame to the next (one sigma), m', low=1e-5, high=10.0,
-                                      read_only=True)
+                                      'point from one frame to the next (one sigma) before its velocity is known, m',
+                                      low=1e-5, high=10.0, read_only=True)
         self.motion_sigma_deg = declare(self, 'motion_sigma_deg', 2.0, 'Tracking prior: rotation of an object from one '
-                                        'frame to the next (one sigma), deg', low=0.01, high=180.0, read_only=True)
+                                        'frame to the next (one sigma) before its velocity is known, deg', low=0.01,
+                                        high=180.0, read_only=True)
+        self.acceleration_sigma_m = declare(self, 'acceleration_sigma_m', 0.005, 'Tracking prior: change of the '
+                                            'reference point\'s motion per frame from one frame to the next (one '
+                                            'sigma), m', low=1e-6, high=10.0, read_only=True)
+        self.acceleration_sigma_deg = declare(self, 'acceleration_sigma_deg', 0.5, 'Tracking prior: change of the '
+                                              'rotation per frame from one frame to the next (one sigma), deg',
+                                              low=0.001, high=180.0, read_only=True)
         self.pose_range = PoseRange(
             longitude_deg=tuple(declare(self, 'longitude_deg', [-30.0, 30.0], 'Detection: longitude range, deg',
                                         read_only=True)),
@@ -133,7 +140,9 @@ class MarkerlessTrackerNode(DiagnosedNode):
                                                                 effort=self.detect_effort),
                                       self.min_score, detect_every_n_frames=self.detect_every,
                                       detect_budget=self.detect_budget, motion_sigma_m=self.motion_sigma_m,
-                                      motion_sigma_deg=self.motion_sigma_deg) for m in self.models]
+                                      motion_sigma_deg=self.motion_sigma_deg,
+                                      acceleration_sigma_m=self.acceleration_sigma_m,
+                                      acceleration_sigma_deg=self.acceleration_sigma_deg) for m in self.models]
             self.tracker = MultiTracker(trackers)
         except ArTrackingError as exc:
             self.reject('configuration', exc)
