@@ -37,7 +37,7 @@ import numpy as np
 from ar_tracking.camera.model import CameraModel
 from ar_tracking.errors import ArTrackingError
 from ar_tracking.geometry.transforms import make_transform, matrix_from_rpy, rotation_angle_deg, rotvec_to_matrix
-from ar_tracking.markerless.edges import sample_visible
+from ar_tracking.markerless.edges import sample_visible, self_occlusion_map
 from ar_tracking.markerless.model import ObjectModel
 from ar_tracking.markerless.refine import EdgeImage, RefineResult, refine_pose
 
@@ -745,18 +745,20 @@ class Detector:
         point, each tilt aligned at level 1, and the best goes on.
         """
         starts = [start]
+        # The tilts and the final passes stay within a view step of the start: its self-occlusion serves them all.
+        occlusion = None if self.model.convex else self_occlusion_map(self.model, self.camera, start.T_camera_model)
         ref = start.T_camera_model[:3, :3] @ self.model.reference_point + start.T_camera_model[:3, 3]
         axes = np.radians(TILT_DEG) * np.array([[1.0, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0]])
         for axis in axes if tilts else ():
             R = rotvec_to_matrix(axis) @ start.T_camera_model[:3, :3]
             T = make_transform(R, ref - R @ self.model.reference_point)
             tilted = refine_pose(self.model, self.camera, pyramid, T, schedule=TILT_SCHEDULE, iterations=6,
-                                 max_samples=200)
+                                 max_samples=200, occlusion=occlusion)
             if tilted is not None:
                 starts.append(tilted)
         best = max(starts, key=lambda r: r.support)
         result = refine_pose(self.model, self.camera, pyramid, best.T_camera_model, schedule=FINAL_SCHEDULE,
-                             iterations=FINAL_ITERATIONS)
+                             iterations=FINAL_ITERATIONS, occlusion=occlusion)
         return result if result is not None and self.in_range(result.T_camera_model) else None
 
 

@@ -22,6 +22,7 @@ from ar_tracking.camera.model import CameraModel
 from ar_tracking.geometry.transforms import matrix_to_rotvec, rotvec_to_matrix, make_transform, skew
 from ar_tracking.markerless.edges import EdgeSamples, sample_visible, self_occlusion_map
 from ar_tracking.markerless.model import ObjectModel
+from ar_tracking.render.visibility import OcclusionMap
 
 # |cos| between the image gradient and the expected edge normal for a match (30 degrees).
 ORIENTATION_COS = np.cos(np.radians(30.0))
@@ -251,19 +252,22 @@ def _gauss_newton(camera, T, points_model, targets_ideal, normals_ideal, valid, 
 
 def refine_pose(model: ObjectModel, camera: CameraModel, pyramid: EdgePyramid, T_camera_model: np.ndarray,
                 schedule=((1, 8), (0, 6), (0, 3)), step_px: float = 3.0, max_samples: int = 500,
-                iterations: int = 6, prior: PosePrior | None = None) -> RefineResult | None:
+                iterations: int = 6, prior: PosePrior | None = None,
+                occlusion: OcclusionMap | None = None) -> RefineResult | None:
     """Refine a pose from a starting guess; ``schedule`` is (pyramid level, search range in level px[, dof]) passes.
 
     A pass with dof 4 moves the pose only in the image plane and depth (translation and
     rotation about the optical axis): a rough start (a detection) is first aligned in
     2D, where wrong edge hypotheses cannot tilt it, then in full 6-DoF. ``prior``: see the
-    module's docstring.
+    module's docstring. ``occlusion``: the model's self-occlusion map at a nearby pose
+    (``self_occlusion_map``), made at the start when not given.
 
     Returns None when the model does not show (too few samples in the image).
     """
     T = np.array(T_camera_model, float)
     # Self-occlusion changes little within one refinement: one z-buffer at the start serves every pass.
-    occlusion = None if model.convex else self_occlusion_map(model, camera, T)
+    if occlusion is None and not model.convex:
+        occlusion = self_occlusion_map(model, camera, T)
     for level_index, range_px, *dof in schedule:
         level = pyramid[level_index]
         samples = sample_visible(model, camera, T, step_px, max_samples, occlusion, SEPARATION_PX / level.scale)
