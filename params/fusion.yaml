@@ -30,6 +30,7 @@ fusion:
     history_s: 1.0
     reset_jump_s: 3.0
     vision_timeout_s: 0.25
+    relock_after_s: 1.0
     gps_timeout_s: 3.0
     gps_world: align
     gps_yaw_only: true

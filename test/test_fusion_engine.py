@@ -88,6 +88,25 @@ def test_vision_outlier_is_gated(walk10):
     assert np.linalg.norm(engine.main.filter.state.p - before) < 0.01
 
 
+@pytest.mark.parametrize('relock_after_s, relocked', [(1.0, True), (60.0, False)])
+def test_a_lost_filter_relocks_on_vision(walk10, relock_after_s, relocked):
+    """A filter knocked 0.5 m off while it claims millimetres gates every true vision pose after
+    it; after relock_after_s of nothing but gated vision it re-seeds from vision and ends on the
+    truth; with the relock out of reach it stays lost."""
+    scenario, imu, vision = walk10
+    engine = FusionEngine(engine_config_for(scenario, relock_after_s=relock_after_s))
+    events = events_of(imu, vision)
+    feed(engine, imu, vision, events[:300])
+    state = engine.main.filter.state
+    state.p = state.p + [0.5, 0.0, 0.0]
+    outputs = feed(engine, imu, vision, events[300:])
+    last = max(outputs)
+    error_m = np.linalg.norm(outputs[last][:3, 3] - scenario.camera_trajectory.pose(last / NS)[:3, 3])
+    assert engine.counts['gated_vision'] >= 5
+    assert engine.counts.get('vision_relocks', 0) == (1 if relocked else 0)
+    assert (error_m < 0.01) if relocked else (error_m > 0.1)
+
+
 BAD = {
     'nan gyro': lambda e: e.add_imu(5, [np.nan, 0, 0], [0, 0, 9.8]),
     'inf accel': lambda e: e.add_imu(5, [0, 0, 0], [0, np.inf, 9.8]),

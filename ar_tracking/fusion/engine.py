@@ -37,6 +37,7 @@ class EngineConfig:
     history_s: float = 1.0              # late measurements up to this much older than the newest are re-filtered
     reset_jump_s: float = 3.0           # a stamp this far before the newest (or after) resets the filter
     vision_timeout_s: float = 0.25      # vision counts as tracking while its last update is this recent
+    relock_after_s: float = 1.0         # vision gated without a break this long re-seeds the pose from it
     gps_timeout_s: float = 3.0
     T_body_imu: np.ndarray = field(default_factory=lambda: np.eye(4))
     T_body_camera: np.ndarray = field(default_factory=lambda: np.eye(4))
@@ -52,8 +53,8 @@ class EngineConfig:
     floor_variance: float = 1e-8        # singular measurement covariances are raised to this
 
     def validate(self):
-        for name in ('imu_rate_hz', 'history_s', 'reset_jump_s', 'vision_timeout_s', 'gps_timeout_s',
-                     'rejoin_time_constant_s', 'floor_variance'):
+        for name in ('imu_rate_hz', 'history_s', 'reset_jump_s', 'vision_timeout_s', 'relock_after_s',
+                     'gps_timeout_s', 'rejoin_time_constant_s', 'floor_variance'):
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:
                 raise FusionInputError(f'fusion config: {name} must be > 0, got {value}')
@@ -87,12 +88,14 @@ class _Track:
         self.last_imu = None
         self.position_set = False
         self.orientation_set = False
+        self.gated_since_ns = None    # the first of the vision updates gated since the last accepted one
 
     def snapshot(self):
-        return (self.filter.state.shallow(), self.t_ns, self.last_imu, self.position_set, self.orientation_set)
+        return (self.filter.state.shallow(), self.t_ns, self.last_imu, self.position_set, self.orientation_set,
+                self.gated_since_ns)
 
     def restore(self, snap):
-        state, self.t_ns, self.last_imu, self.position_set, self.orientation_set = snap
+        state, self.t_ns, self.last_imu, self.position_set, self.orientation_set, self.gated_since_ns = snap
         self.filter.state = state.copy()
 
     def advance(self, t_ns: int):
@@ -112,6 +115,13 @@ class _Track:
         s.P[:, 0:3] = 0.0
         s.P[0:3, 0:3] = cov
         self.position_set = True
+
+    def forget_velocity(self, sigma_mps: float = 1.0):
+        s = self.filter.state
+        s.P = s.P.copy()
+        s.P[3:6, :] = 0.0
+        s.P[:, 3:6] = 0.0
+        s.P[3:6, 3:6] = np.eye(3) * sigma_mps**2
 
     def set_orientation(self, R, cov_world):
         s = self.filter.state
@@ -363,6 +373,17 @@ class FusionEngine:
             accepted = m.filter.update_pose(T, cov).accepted
             if first:
                 self._count('applied_vision' if accepted else 'gated_vision')
+            if not accepted and m.gated_since_ns is not None and t - m.gated_since_ns >= self.config.relock_after_s * 1e9:
+                # Every target's pose refused for so long says the filter is lost, not the cameras: a gate
+                # that only admits what agrees with a drifting estimate never lets it back. Re-seed the
+                # pose from vision; the velocity, integrated through the drift, is no longer known either.
+                m.set_position(T[:3, 3], cov[:3, :3])
+                m.set_orientation(T[:3, :3], cov[3:, 3:])
+                m.forget_velocity()
+                accepted = True
+                if first:
+                    self._count('vision_relocks')
+        m.gated_since_ns = None if accepted else (t if m.gated_since_ns is None else m.gated_since_ns)
         if accepted and first:
             self._last_vision_ns = t if self._last_vision_ns is None else max(self._last_vision_ns, t)
 

@@ -40,6 +40,8 @@ FUSION_PARAMETERS = {
     'history_s': (1.0, 'Late measurements up to this age are re-filtered', (0.01, 30.0)),
     'reset_jump_s': (3.0, 'A stamp jump larger than this (bag loop) resets the filter', (0.1, 3600.0)),
     'vision_timeout_s': (0.25, 'Vision counts as tracking while its last update is this recent', (0.01, 10.0)),
+    'relock_after_s': (1.0, 'Vision gated without a break this long re-seeds the pose from it (the filter is lost)',
+                       (0.05, 60.0)),
     'gps_timeout_s': (3.0, 'GPS counts as present while its last fix is this recent', (0.1, 60.0)),
     'initial_position': ([0.0], 'Known start position x y z; one value: unknown (first vision pose or GPS)', None),
     'datum': ([0.0], 'GPS datum latitude, longitude, altitude (deg, deg, m); one value: the first good fix', None),
@@ -98,6 +100,7 @@ def engine_config(params: dict) -> EngineConfig:
     return EngineConfig(
         noise=noise, imu_rate_hz=float(params['imu_rate_hz']), history_s=float(params['history_s']),
         reset_jump_s=float(params['reset_jump_s']), vision_timeout_s=float(params['vision_timeout_s']),
+        relock_after_s=float(params['relock_after_s']),
         gps_timeout_s=float(params['gps_timeout_s']),
         T_body_imu=pose_from_xyzrpy(params['T_body_imu'], 'T_body_imu'),
         T_body_camera=pose_from_xyzrpy(params['T_body_camera'], 'T_body_camera'),
