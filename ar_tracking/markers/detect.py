@@ -12,6 +12,7 @@ import numpy as np
 
 from ar_tracking.markers import MarkerConfigError
 from ar_tracking.markers.dictionaries import APRILTAG_FAMILIES, MarkerDictionary
+from ar_tracking.markers.pose import line_corner_motions
 
 BACKENDS = ('aruco', 'apriltag')
 # 'edges': subpix, then the four outer edges located and intersected (refine_corners_on_edges).
@@ -213,16 +214,9 @@ def _edge_corner_covariance(point_variance, centred, direction, A, corners, mean
     along = np.einsum('mesi,mei->mes', centred, direction)
     offset_variance = point_variance / independent + level_variance
     angle_variance = point_variance / (np.sum(along**2, axis=2) * independent / samples)
-    # Where line j passes corner i, an offset do and turn dt of the line move it across by do + a dt.
+    offset, turn = line_corner_motions(corners, A[:, :, 1], mean, direction)
     m = len(corners)
-    G = np.zeros((m, 4, 2, 4, 2))                                                   # corner, xy, line, (do, dt)
-    M_inv = np.linalg.inv(A + 1e-12 * np.eye(2))                                    # (m, 4, 2, 2)
-    for i in range(4):
-        for row, j in enumerate(((i - 1) % 4, i)):
-            a = np.einsum('mi,mi->m', corners[:, i] - mean[:, j], direction[:, j])
-            G[:, i, :, j, 0] += M_inv[:, i, :, row]
-            G[:, i, :, j, 1] += M_inv[:, i, :, row] * a[:, None]
-    G = G.reshape(m, 8, 8)
+    G = np.stack([offset, turn], axis=-1).reshape(m, 8, 8)                          # corner xy, (line, do | dt)
     variances = np.stack([offset_variance, angle_variance], axis=2).reshape(m, 8)
     return np.einsum('mij,mj,mkj->mik', G, variances, G)
 

@@ -540,6 +540,23 @@ class CornerFloor:
         return self.floor_px**2 * np.eye(8) + scale**2 * (u[..., :, None] * u[..., None, :])
 
 
+def line_corner_motions(corners: np.ndarray, normals: np.ndarray, pivots: np.ndarray, directions: np.ndarray):
+    """How a quad's corners (M, 4, 2), corner i where line i - 1 meets line i, move when its lines
+    move: (M, 8, 4) per px of each line's offset along its unit normal (``normals`` (M, 4, 2)), and
+    (M, 8, 4) per radian of its turn about a point ``pivots`` (M, 4, 2) of it, ``directions``
+    (M, 4, 2) its unit direction. Corners sharing a line share its motion."""
+    # Corner i moves by A^-1 (motion of each of its two lines across itself).
+    A_inv = np.linalg.inv(np.stack([np.roll(normals, 1, axis=1), normals], axis=2) + 1e-12 * np.eye(2))
+    m = len(corners)
+    offset, turn = np.zeros((m, 4, 2, 4)), np.zeros((m, 4, 2, 4))
+    for i in range(4):
+        for row, j in enumerate(((i - 1) % 4, i)):
+            along = np.einsum('mk,mk->m', corners[:, i] - pivots[:, j], directions[:, j])
+            offset[:, i, :, j] += A_inv[:, i, :, row]
+            turn[:, i, :, j] += A_inv[:, i, :, row] * along[:, None]
+    return offset.reshape(m, 8, 4), turn.reshape(m, 8, 4)
+
+
 def _edge_lines(ideal: np.ndarray):
     """For markers' corners (M, 4, 2), edge i running from corner i to i + 1: how the corners
     move (M, 8, 4) per px of each edge's offset (across it) and per px of its end difference
@@ -547,18 +564,8 @@ def _edge_lines(ideal: np.ndarray):
     d = np.roll(ideal, -1, axis=1) - ideal
     length = np.linalg.norm(d, axis=2)
     t = d / length[..., None]
-    n = np.stack([t[..., 1], -t[..., 0]], axis=-1)
-    middle = ideal + 0.5 * d
-    # Corner i is on edges i - 1 and i: its motion is A^-1 (motion of each line across itself).
-    A_inv = np.linalg.inv(np.stack([np.roll(n, 1, axis=1), n], axis=2))          # (M, 4, 2, 2)
-    m = len(ideal)
-    offset, end = np.zeros((m, 4, 2, 4)), np.zeros((m, 4, 2, 4))
-    for i in range(4):
-        for row, j in enumerate(((i - 1) % 4, i)):
-            along = np.einsum('mk,mk->m', ideal[:, i] - middle[:, j], t[:, j]) / length[:, j]
-            offset[:, i, :, j] += A_inv[:, i, :, row]
-            end[:, i, :, j] += A_inv[:, i, :, row] * along[:, None]
-    return offset.reshape(m, 8, 4), end.reshape(m, 8, 4)
+    offset, turn = line_corner_motions(ideal, np.stack([t[..., 1], -t[..., 0]], axis=-1), ideal + 0.5 * d, t)
+    return offset, turn / length[:, None, :]
 
 
 def grid_phase_spans(image_corners: np.ndarray) -> np.ndarray:
@@ -583,10 +590,11 @@ class EdgeLineNoise:
     by 1 / (1 + s^2), s the edge's phase span (``grid_phase_spans``). On the simulator's frames
     such edges are off by 0.03-0.1 px where oblique ones are off by 0.01 px.
 
-    Where it is set it replaces the edge fits' own covariance (from their residual scatter):
-    the scatter does not see that bias, and a maximum-likelihood fit on the simulator's frames
-    gives the scatter zero weight next to this model. ``fit_corner_noise`` estimates it, with
-    the CornerFloor, from markers seen with known poses.
+    Where it is set it replaces the edge fits' own covariance, which does not see that bias: on
+    the simulator's point-sampled frames the fits' own covariance puts 82.5 % of a held-out
+    sequence's NEES inside the 95 % bounds, this model 88.8 % (test_markers_pose.py); on
+    area-integrated frames the fits' own covariance is consistent by itself. ``fit_corner_noise``
+    estimates it, with the CornerFloor, from markers seen with known poses.
     """
     offset_px: float = 0.0
     offset_aligned_px: float = 0.0
