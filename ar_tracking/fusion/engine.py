@@ -108,29 +108,26 @@ class _Track:
         self.t_ns = t_ns if self.t_ns is None else max(self.t_ns, t_ns)
 
     def set_position(self, p, cov):
-        s = self.filter.state
-        s.p = np.asarray(p, float).copy()
-        s.P = s.P.copy()      # snapshots share the arrays: never write into them
-        s.P[0:3, :] = 0.0
-        s.P[:, 0:3] = 0.0
-        s.P[0:3, 0:3] = cov
+        self.filter.state.p = np.asarray(p, float).copy()
+        self._restart_block(slice(0, 3), cov)
         self.position_set = True
 
     def forget_velocity(self, sigma_mps: float = 1.0):
-        s = self.filter.state
-        s.P = s.P.copy()
-        s.P[3:6, :] = 0.0
-        s.P[:, 3:6] = 0.0
-        s.P[3:6, 3:6] = np.eye(3) * sigma_mps**2
+        self._restart_block(slice(3, 6), np.eye(3) * sigma_mps**2)
 
     def set_orientation(self, R, cov_world):
         s = self.filter.state
         s.R = np.asarray(R, float).copy()
-        s.P = s.P.copy()
-        s.P[6:9, :] = 0.0
-        s.P[:, 6:9] = 0.0
-        s.P[6:9, 6:9] = R.T @ cov_world @ R
+        self._restart_block(slice(6, 9), R.T @ cov_world @ R)
         self.orientation_set = True
+
+    def _restart_block(self, block: slice, cov):
+        """A state block known afresh: its covariance ``cov``, uncorrelated with the rest."""
+        s = self.filter.state
+        s.P = s.P.copy()      # snapshots share the arrays: never write into them
+        s.P[block, :] = 0.0
+        s.P[:, block] = 0.0
+        s.P[block, block] = cov
 
 
 @dataclass
