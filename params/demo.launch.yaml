@@ -33,9 +33,10 @@ nodes:
       # Detection on every untracked frame, 3 of a search's candidates each (~0.06 s CPU; the frame a search
       # begins on also pays its template stages, ~0.15 s), the next frame going on with the rest: the small
       # tool, next to a marker map that outscores it at every template stage, is found from 1.8 m and again
-      # after the outage without stalling a frame for a whole search. detect_min_score 0.75: of the
-      # detections refined on the demo's frames, 4 % of the true ones score less, 1.5 % of the wrong ones
-      # and 3 of 28 during the outage as much; the next frame's refinement must confirm (none did).
+      # after the outage without stalling a frame for a whole search. detect_min_score 0.75 with the default
+      # detect_max_false_alarm (1e-8): whole searches on every 6th frame of the demo gave 27 poses in 75
+      # frames, every one on the tool (24 within 2 % of the distance, 3 at 2.3-2.8 %), at false alarms of
+      # 4e-10 and less; the next frame's refinement must confirm.
       detect_effort: fast
       detect_every_n_frames: 1
       detect_budget: 3

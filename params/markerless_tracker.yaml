@@ -7,6 +7,8 @@ markerless_tracker:
     template_width_m: 0.0
     min_score: 0.5
     detect_min_score: 0.75
+    max_false_alarm: 0.001
+    detect_max_false_alarm: 1.0e-08
     detect_every_n_frames: 20
     detect_budget: 0
     detect_effort: fast

@@ -113,3 +113,70 @@ def test_quick_refinement_stays_on_a_thin_tools_true_pose(tmp_path):
         result = detector._quick(edge_pyramid(frame), T)
         kept += result is not None and np.linalg.norm(result.T_camera_model[:3, 3] - T[:3, 3]) < 0.01 * T[2, 3]
     assert kept >= 8
+
+
+STRAIGHT_IN = Path(__file__).resolve().parents[1] / 'bags/scenarios/straight_in.yaml'
+TOOL = Path(__file__).resolve().parents[1] / 'bags/meshes/tool.stl'
+# The demo's range for its upright tool, as the scenarios' straight-in uses it.
+TOOL_RANGE = PoseRange(longitude_deg=(-35, 35), latitude_deg=(-35, 35), roll_deg=(-30, 30), distance_m=(0.5, 3.2),
+                       reference_rpy_deg=(180, 0, 0))
+
+
+def _straight_in(with_tool: bool):
+    """The straight-in approach (marker 7 and the tag map beside the tool), optionally without the tool."""
+    import yaml
+
+    from ar_tracking.sim.scenario import Scenario
+
+    data = yaml.safe_load(STRAIGHT_IN.read_text())
+    data['objects'] = [o for o in data['objects'] if with_tool or o['name'] != 'tool']
+    return Scenario.from_text(yaml.safe_dump(data), base_dir=STRAIGHT_IN.parent)
+
+
+@pytest.fixture(scope='module')
+def tool_detector(tmp_path_factory):
+    from ar_tracking.markerless.model import load_model
+
+    scenario = _straight_in(True)
+    tool = load_model(TOOL, units='m', name='tool')
+    shape = train(tool, scenario.camera_model, TOOL_RANGE, tmp_path_factory.mktemp('views'), progress=False)
+    return tool, shape, scenario.camera_model
+
+
+def _frame(scenario, k: int):
+    from ar_tracking.sim.scene import render_frame as render_scenario
+
+    return render_scenario(scenario, int(scenario.frame_times_ns()[k]), np.random.default_rng(k))
+
+
+def test_the_tools_outline_over_a_markers_pattern_is_no_detection(tool_detector):
+    """Straight-in without the tool, from 2.9 to 2.6 m: the tool's disc laid round marker 7 matches its
+    pattern's edges. Judged by its score alone, the best refined candidate reaches detect_min_score on some
+    frames (a made-up pose); its false alarm is far above the detector's bound on every frame."""
+    tool, shape, camera = tool_detector
+    scenario = _straight_in(False)
+    by_score = Detector(tool, camera, shape, 0.75, max_false_alarm=1.0)
+    detector = Detector(tool, camera, shape, 0.75)
+    made_up = 0
+    for k in range(0, 37, 6):
+        pyramid = edge_pyramid(_frame(scenario, k))
+        made_up += by_score.detect(pyramid) is not None
+        assert detector.detect(pyramid) is None, f'frame {k}'
+    assert made_up >= 1
+
+
+def test_finds_the_tool_beside_the_markers(tool_detector):
+    """The straight-in frames at 1.4-0.6 m: marker 7 and the tag map, denser in edges than the small tool,
+    outscored it at every template stage until the scores were taken relative to the clutter's chance. Seen
+    from above the tool is round (its flange hides the square base), so its turn about its axis is not
+    judged, only the axis and the reference point."""
+    tool, shape, camera = tool_detector
+    scenario = _straight_in(True)
+    detector = Detector(tool, camera, shape, 0.75)
+    for k in (90, 100, 110, 120, 130, 140):
+        result = detector.detect(edge_pyramid(_frame(scenario, k)))
+        assert result is not None, f'frame {k}'
+        T = scenario.T_camera_object('tool', int(scenario.frame_times_ns()[k]))
+        truth, found = (M[:3, :3] @ tool.reference_point + M[:3, 3] for M in (T, result.T_camera_model))
+        assert np.linalg.norm(found - truth) < 0.02 * np.linalg.norm(truth), f'frame {k}'
+        assert np.degrees(np.arccos(np.clip(T[:3, 2] @ result.T_camera_model[:3, 2], -1, 1))) < 5, f'frame {k}'

@@ -10,6 +10,9 @@ from ar_tracking.errors import ArTrackingError
 
 
 def add_arguments(parser) -> None:
+    from ar_tracking.markerless.detect import DETECT_MAX_FALSE_ALARM
+    from ar_tracking.markerless.tracker import MAX_FALSE_ALARM
+
     parser.add_argument('--model', action='append', required=True, metavar='FILE',
                         help='model file (STL, OBJ, PLY, OFF, DXF, .cao, or an image = planar template); repeatable')
     parser.add_argument('--name', action='append', default=[], help='one name per --model (default: file stem)')
@@ -27,6 +30,10 @@ def add_arguments(parser) -> None:
     parser.add_argument('--min-score', type=float, default=0.5, help='score under which an object is re-detected')
     parser.add_argument('--detect-min-score', type=float, default=0.75,
                         help='score a detection must reach to be believed (no prior backs it)')
+    parser.add_argument('--max-false-alarm', type=float, default=MAX_FALSE_ALARM,
+                        help='largest chance probability of a tracked pose\'s edge matches (default %(default)g)')
+    parser.add_argument('--detect-max-false-alarm', type=float, default=DETECT_MAX_FALSE_ALARM,
+                        help='the same for a detection (default %(default)g)')
     parser.add_argument('--detect-effort', choices=('fast', 'thorough'), default='fast',
                         help='detection effort: fast, or thorough (2-3x slower, finds more near the camera)')
     parser.add_argument('--distance-m', type=float, nargs=2, default=(0.8, 2.5), help='detection distance range')
@@ -95,8 +102,9 @@ def run(args) -> int:
     trackers = []
     for model in models:
         shape = train(model, camera, pose_range, args.cache_dir)
-        detector = Detector(model, camera, shape, args.detect_min_score, effort=args.detect_effort)
-        trackers.append(ObjectTracker(model, camera, detector, args.min_score))
+        detector = Detector(model, camera, shape, args.detect_min_score, effort=args.detect_effort,
+                            max_false_alarm=args.detect_max_false_alarm)
+        trackers.append(ObjectTracker(model, camera, detector, args.min_score, max_false_alarm=args.max_false_alarm))
     if args.init_pose != 'auto':
         for tracker, T in zip(trackers, read_init_poses(args.init_pose, len(trackers))):
             tracker.init_pose(T)

@@ -18,13 +18,16 @@ templates of a level in one sparse matrix product. The best coarse matches are s
 one level finer on thinned edges (tighter spread, a third of a step either way in roll and
 distance, nearby positions); the best distinct ones once more a level finer still, without
 spread, against the trained views around theirs (the coarse view step is too coarse a start
-for the refinement). The best distinct poses of those, and the best of other places, become
-candidates (``Search``): each is refined by ``refine.refine_pose`` within the pose range, the
-best by support refined again at full resolution (after trying it tilted), and the best of
-those must reach ``min_score``. Everything that does not depend on the image (the finer
-check's points of every template as offsets into flattened response maps) is built once per
-detector, so the finer checks are table look-ups; ``SearchEffort`` sets the grid step and how
-many matches are checked and refined.
+for the refinement). From the finer check on, a match's score is taken relative to what the
+clutter around it gives any template by chance (``Detector._chance``), so a marker's dense
+pattern does not outrank a small plain object. The best distinct poses of those, and the best
+of other places, become candidates (``Search``): each is refined by ``refine.refine_pose``
+within the pose range, the best by support refined again at full resolution (after trying it
+tilted), and the best of those must reach ``min_score`` with a false alarm of at most
+``max_false_alarm``. Everything that does not depend on the image (the finer check's points of
+every template as offsets into flattened response maps) is built once per detector, so the
+finer checks are table look-ups; ``SearchEffort`` sets the grid step and how many matches are
+checked and refined.
 """
 import hashlib
 import json
@@ -77,6 +80,13 @@ FINAL_ITERATIONS = 12
 # Tilts of a quick result tried before the final refinement (degrees), each aligned by these passes.
 TILT_DEG = 10.0
 TILT_SCHEDULE = ((1, 3),)
+
+
+# The false-alarm probability (``refine.RefineResult.false_alarm``) a detection may have at most. No prior
+# backs it and a search refines tens of candidates a frame: on the scenarios' frames the tool's outline laid
+# over marker 7's pattern reached 1e-2..1e-7 at scores up to 0.79, the true tool's detections from 1.5 m
+# 1e-10 and less.
+DETECT_MAX_FALSE_ALARM = 1e-8
 
 
 class DetectionError(ArTrackingError):
@@ -392,6 +402,11 @@ def _thin_votes(pyramid, level: int, cache: dict) -> list:
     return cache[key]
 
 
+def _above_chance(score, chance):
+    """A template score rescaled from what the clutter around it gives by chance (0) to a perfect match (1)."""
+    return (score - chance) / (1 - chance)
+
+
 def _padded_flat(response: np.ndarray, pad: int) -> tuple:
     """The response maps zero-padded by ``pad`` and flattened, with the padded (H, W)."""
     n, H, W = response.shape
@@ -404,11 +419,13 @@ class Detector:
     """Searches one trained model in whole images."""
 
     def __init__(self, model: ObjectModel, camera: CameraModel, shape: ShapeModel, min_score: float = 0.5,
-                 coarse_min_score: float = 0.6, effort: str = 'fast'):
+                 coarse_min_score: float = 0.6, effort: str = 'fast',
+                 max_false_alarm: float = DETECT_MAX_FALSE_ALARM):
         if effort not in EFFORTS:
             raise DetectionError(f'{model.path}: detection effort {effort!r} is not one of {sorted(EFFORTS)}')
         self.model, self.camera, self.shape = model, camera, shape
         self.min_score = min_score
+        self.max_false_alarm = max_false_alarm
         self.coarse_min_score = coarse_min_score
         self.effort = EFFORTS[effort]
         self._coarse_views, self._children = self._view_tree()
@@ -571,6 +588,8 @@ class Detector:
             offsets = self._flat_offsets(level, padded_shape, self._fine_pad)
             base = step * (ys[position] * padded_shape[1] + xs[position])
             score = _best_shifted_mean(flat, offsets[t, 4] + base[:, None], padded_shape[1], 1).max(axis=1)
+            chance = self._chance(fine_responses, fine)[base + self._fine_pad * (padded_shape[1] + 1)]
+            score = _above_chance(score, chance)
             pixels = (np.column_stack([xs[position], ys[position]]) + 0.5) * 2 ** level
             found.append((score, pixels, np.full(len(t), level), t, base))
         if not found:
@@ -621,6 +640,26 @@ class Detector:
                 places.add(_place(match[1]))
         return [Candidate(match[0], T) for match, T in kept]
 
+    def _chance(self, responses: dict, key) -> np.ndarray:
+        """The flattened padded map of how much more a template scores by chance around each pixel of the
+        finer-check maps ``responses[key]`` than in the image's typical clutter.
+
+        By chance is the mean response over bins, averaged over a template-sized box. In a marker's
+        dense pattern every orientation is near everywhere and any template scores high there; on a
+        plain floor only the object's own edges are. The image's median is taken off: where a texture
+        covers the whole image, object and clutter get the same chance, and rescaling by all of it
+        would only count the object's own edges against it.
+        """
+        if ('chance', key) not in responses:
+            flat, (Hp, Wp) = responses[key]
+            mean = flat.reshape(N_BINS, Hp, Wp).mean(axis=0, dtype=np.float32) * np.float32(1 / 255)
+            side = 2 * int(2 * SEARCH_RADIUS_PX) + 1
+            chance = cv2.blur(mean, (side, side))
+            pad = self._fine_pad
+            typical = float(np.median(chance[pad:Hp - pad, pad:Wp - pad]))
+            responses[('chance', key)] = np.maximum(chance - typical, 0).reshape(-1)
+        return responses[('chance', key)]
+
     def _descend(self, pyramid, responses: dict, match: tuple) -> tuple:
         """One verified match checked a level finer again, against the trained views around its view (half
         a view step either way), a sixth of a step either way in roll and distance and nearby positions
@@ -650,7 +689,10 @@ class Detector:
         side = 2 * DESCEND_SHIFT_PX + 1
         shift = np.array([k_shift % side, k_shift // side], float) - DESCEND_SHIFT_PX
         pixel = (centre + shift + 0.5) * 2 ** level - 0.5
-        return (float(score[k_view, k_variant, k_shift]), pixel, int(views[k_view]), float(rolls[k_variant]),
+        # A match centred off the image (an object partly out of view) takes the chance at the border.
+        cx, cy = np.clip(np.rint(centre + shift).astype(int) + self._fine_pad, 0, [Wp - 1, Hp - 1])
+        best = _above_chance(float(score[k_view, k_variant, k_shift]), self._chance(responses, key)[cy * Wp + cx])
+        return (float(best), pixel, int(views[k_view]), float(rolls[k_variant]),
                 float(dists[k_variant]))
 
     def _verify(self, level: int, fine_responses: dict, templates: np.ndarray, bases: np.ndarray) -> list:
@@ -673,12 +715,15 @@ class Detector:
             combo, shift = np.unravel_index(best, score.shape[1:])
             side = 2 * VERIFY_SHIFT_PX + 1
             dy, dx = shift // side - VERIFY_SHIFT_PX, shift % side - VERIFY_SHIFT_PX
+            best_score = _above_chance(score.reshape(len(t), -1)[np.arange(len(t)), best],
+                                       self._chance(fine_responses, fine)[base + (dy + self._fine_pad) * Wp + dx
+                                                                          + self._fine_pad])
             # Finer-level pixel of the match: step * coarse + (step - 1) / 2, moved by the best shift.
             for i in range(len(t)):
                 cy, cx = divmod(int(base[i]) // step, Wp)
                 u = (np.array([step * cx + dx[i], step * cy + dy[i]], float) + 0.5 * step) * 2 ** fine - 0.5
                 view_index, _, _, roll_step, ratio = self._sparse[level][2][t[i]]
-                out.append((float(score[i].reshape(-1)[best[i]]), u, int(view_index), float(rolls[t[i], combo[i]]),
+                out.append((float(best_score[i]), u, int(view_index), float(rolls[t[i], combo[i]]),
                             float(dists[t[i], combo[i]]), roll_step, ratio, fine))
         return out
 
@@ -722,8 +767,13 @@ class Detector:
              @ self.shape.views[view_index].R_camera_model)
         return make_transform(R, ray * distance - R @ self.model.reference_point)
 
+    def accepts(self, result: RefineResult) -> bool:
+        """Whether a refined pose is believed without a prior: its score reaches ``min_score`` and its
+        false-alarm probability (``RefineResult.false_alarm``) is at most ``max_false_alarm``."""
+        return result.score >= self.min_score and result.false_alarm <= self.max_false_alarm
+
     def detect(self, pyramid: list) -> RefineResult | None:
-        """The best refined candidate whose full-resolution score reaches min_score, or None."""
+        """The best refined candidate that the detector ``accepts``, or None."""
         return self.search(pyramid).step(pyramid)
 
     def search(self, pyramid: list) -> 'Search':
@@ -789,8 +839,8 @@ class Search:
         return not self.pending
 
     def step(self, pyramid, budget: int | None = None) -> RefineResult | None:
-        """Refine the next ``budget`` candidates (all when None) on this image; the best whose
-        full-resolution score reaches the detector's min_score, or None."""
+        """Refine the next ``budget`` candidates (all when None) on this image; the best if the detector
+        ``accepts`` it, or None."""
         n = len(self.pending) if budget is None else max(1, int(budget))
         batch, self.pending = self.pending[:n], self.pending[n:]
         detector = self.detector
@@ -802,4 +852,4 @@ class Search:
             result = detector._final(pyramid, start, tilts=k == 0)
             if result is not None and (best is None or result.support > best.support):
                 best = result
-        return best if best is not None and best.score >= detector.min_score else None
+        return best if best is not None and detector.accepts(best) else None

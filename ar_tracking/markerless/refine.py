@@ -12,11 +12,15 @@ stays where it was instead of following the one or two edges that see it, and th
 returned is the posterior's, so it grows while that direction is unseen. Model edges
 running side by side closer than the level's blur are left out, all of them (``edges.sample_visible``):
 the image shows them as one edge lying anywhere between them, as their contrasts have it.
+Besides the score (the fraction of samples matched), a result carries its false alarm: how likely
+the clutter around the pose matches as many samples by chance, which tells a small model laid over
+a dense pattern from the object itself.
 """
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from scipy.special import bdtrc
 
 from ar_tracking.camera.model import CameraModel
 from ar_tracking.geometry.transforms import matrix_to_rotvec, rotvec_to_matrix, make_transform, skew
@@ -32,6 +36,12 @@ MIN_GRADIENT = 4.0
 SCORE_DISTANCE_PX = 1.5
 # ... and towards the support with the weight (1 - (d / SUPPORT_PX)^2)^2 of its distance d.
 SUPPORT_PX = 1.0
+# How far (pixels) the samples are moved aside to measure the chance of a match: beyond the score's distance
+# and the search's reach around it.
+CHANCE_SHIFT_PX = 4.0
+CHANCE_SAMPLES = 64
+_CHANCE_SHIFTS = CHANCE_SHIFT_PX * np.column_stack([np.cos(np.arange(8) * np.pi / 4),
+                                                    np.sin(np.arange(8) * np.pi / 4)])
 TUKEY_C = 4.685
 # Step (metres and radians) below which the pose has converged.
 CONVERGED = 1e-5
@@ -160,6 +170,10 @@ class RefineResult:
     # tenths of a pixel, edges a wrong pose happens to meet (texture, clutter) anywhere up to the
     # score's distance, so this tells poses apart where equal scores do not.
     support: float
+    # The probability that at least as many samples find an edge with the model anywhere in this clutter:
+    # the binomial tail at the rate the samples match when moved aside (``_chance_rate``). A small model in
+    # clutter (the tool's outline over a marker's pattern) reaches a high score by chance, which this tells.
+    false_alarm: float
 
 
 def _normal_jacobian(camera: CameraModel, P: np.ndarray, normals: np.ndarray) -> np.ndarray:
@@ -293,33 +307,54 @@ def refine_pose(model: ObjectModel, camera: CameraModel, pyramid: EdgePyramid, T
     samples = sample_visible(model, camera, T, step_px, max_samples, occlusion, SEPARATION_PX)
     if len(samples) < 12:
         return None
-    score, support, residual, H, sigma = _score(camera, pyramid[0], samples, T)
+    score, support, false_alarm, residual, H, sigma = _score(camera, pyramid[0], samples, T)
     if prior is not None:
         # The posterior: the prior's information with the edges' (none when no edge matched).
         cov = np.linalg.inv(prior.information() + (0 if H is None else H / (EDGE_ERROR_SHARING * sigma ** 2)))
     else:
         cov = np.linalg.pinv(H) * EDGE_ERROR_SHARING * sigma ** 2 if H is not None else np.full((6, 6), np.nan)
-    return RefineResult(T, score, len(samples), cov, residual, support)
+    return RefineResult(T, score, len(samples), cov, residual, support, false_alarm)
 
 
-def _score(camera, level0: EdgeImage, samples: EdgeSamples, T):
-    """Fraction of samples with an agreeing edge within SCORE_DISTANCE_PX, the support, plus fit statistics."""
+def _nearest_edges(level0: EdgeImage, samples: EdgeSamples):
+    """Per sample, the signed offset to its nearest agreeing edge within 3 px and whether one lies within
+    SCORE_DISTANCE_PX."""
     offsets, found = search_edges(level0, samples, 3)
     nearest = np.argmin(np.where(found, np.abs(offsets), np.inf), axis=1)
     offset = offsets[np.arange(len(samples)), nearest]
     has_edge = found[np.arange(len(samples)), nearest]
-    matched = has_edge & (np.abs(offset) <= SCORE_DISTANCE_PX)
-    score = float(np.count_nonzero(matched)) / len(samples)
+    return offset, has_edge, has_edge & (np.abs(offset) <= SCORE_DISTANCE_PX)
+
+
+def _chance_rate(level0: EdgeImage, samples: EdgeSamples) -> float:
+    """The fraction of the samples the image's edges match with the model moved CHANCE_SHIFT_PX aside, the
+    mean over 8 directions: how many a pose placed there by chance would match in this clutter. On a plain
+    floor it is the object's own edges that the shifted samples meet (0.2-0.3 on a small tool)."""
+    # A rate known to a few hundredths is enough: at most CHANCE_SAMPLES of the samples are moved.
+    samples = samples.subset(slice(None, None, -(-len(samples) // CHANCE_SAMPLES)))
+    shifted = EdgeSamples(np.tile(samples.points_model, (8, 1)),
+                          (samples.pixels[None] + _CHANCE_SHIFTS[:, None]).reshape(-1, 2),
+                          np.tile(samples.normals, (8, 1)), np.tile(samples.edge_index, 8))
+    return float(np.mean(_nearest_edges(level0, shifted)[2]))
+
+
+def _score(camera, level0: EdgeImage, samples: EdgeSamples, T):
+    """Fraction of samples with an agreeing edge within SCORE_DISTANCE_PX, the support, the false-alarm
+    probability, plus fit statistics."""
+    offset, has_edge, matched = _nearest_edges(level0, samples)
+    n_matched = int(np.count_nonzero(matched))
+    score = float(n_matched) / len(samples)
+    false_alarm = float(bdtrc(n_matched - 1, len(samples), _chance_rate(level0, samples)))
     near = has_edge & (np.abs(offset) < SUPPORT_PX)
     support = float(np.sum((1 - (offset[near] / SUPPORT_PX) ** 2) ** 2))
-    if np.count_nonzero(matched) < 6:
-        return score, support, float('nan'), None, float('nan')
+    if n_matched < 6:
+        return score, support, false_alarm, float('nan'), None, float('nan')
     s = samples.subset(matched)
     r = offset[matched]
     P = s.points_model @ T[:3, :3].T + T[:3, 3]
     J = _normal_jacobian(camera, P, s.normals)
     sigma = max(float(np.sqrt(np.mean(r * r))), 0.05)
-    return score, support, float(np.sqrt(np.mean(r * r))), J.T @ J, sigma
+    return score, support, false_alarm, float(np.sqrt(np.mean(r * r))), J.T @ J, sigma
 
 
 def covariance_at_point(cov_model: np.ndarray, point_camera: np.ndarray) -> np.ndarray:

@@ -9,6 +9,10 @@ from ar_tracking.markerless.detect import Detector
 from ar_tracking.markerless.model import ModelError, ObjectModel
 from ar_tracking.markerless.refine import EdgePyramid, PosePrior, covariance_at_point, edge_pyramid, refine_pose
 
+# The false-alarm probability a tracked pose may have at most: the prior backs it, and on a small object
+# seen from afar (the tool at 1.5 m, a few dozen edge samples) a true pose reaches 1e-5..1e-6 now and then.
+MAX_FALSE_ALARM = 1e-3
+
 
 @dataclass
 class ObjectState:
@@ -39,9 +43,12 @@ class ObjectTracker:
     the rest (``detect.Search``): a new search, on the frame it starts, only once the last one
     is used up.
 
-    A detection's score is the best of many refined candidates, so a wrong pose can reach it
-    by chance; the refinements of the next ``confirm_frames`` frames, each on its own image,
-    must reach the detector's ``min_score`` as well before the object is reported tracked.
+    A tracked pose is kept while its score reaches ``min_score`` and its false alarm (the chance that
+    the clutter around it matches as many edge samples, ``refine.RefineResult.false_alarm``) is at
+    most ``max_false_alarm``. A detection must pass the detector's stricter ``Detector.accepts``: its
+    pose is the best of many refined candidates, so a wrong one can reach a score by chance. The
+    refinements of the next ``confirm_frames`` frames, each on its own image, must then keep it as
+    tracking would (one test each, not the best of many) before the object is reported tracked.
 
     From one tracked frame to the next the pose moves at a constant velocity (the per-frame motion
     of T_camera_model, a left increment as in ``refine``), which changes by ``acceleration_sigma_m``
@@ -59,7 +66,7 @@ class ObjectTracker:
                  min_score: float = 0.5, search_range_px: int = 6, detect_every_n_frames: int = 1,
                  confirm_frames: int = 1, detect_budget: int | None = None, motion_sigma_m: float = 0.02,
                  motion_sigma_deg: float = 2.0, acceleration_sigma_m: float = 0.005,
-                 acceleration_sigma_deg: float = 0.5):
+                 acceleration_sigma_deg: float = 0.5, max_false_alarm: float = MAX_FALSE_ALARM):
         if detect_every_n_frames < 1 or confirm_frames < 0 or (detect_budget is not None and detect_budget < 1):
             raise ModelError(f'{model.path}: detect_every_n_frames and detect_budget must be at least 1 and '
                              f'confirm_frames at least 0, got {detect_every_n_frames}, {detect_budget} and '
@@ -70,6 +77,7 @@ class ObjectTracker:
                              f'{acceleration_sigma_m} and {acceleration_sigma_deg}')
         self.model, self.camera, self.detector = model, camera, detector
         self.min_score = min_score
+        self.max_false_alarm = max_false_alarm
         self.search_range_px = search_range_px
         self.detect_every_n_frames = int(detect_every_n_frames)
         self.confirm_frames = int(confirm_frames)
@@ -132,6 +140,11 @@ class ObjectTracker:
             self._covariance = np.block([[covariance, cross.T],
                                          [cross, P[6:, 6:] - gain @ P[:6, 6:] + cross @ gain.T]])
 
+    def believed(self, result) -> bool:
+        """Whether a refinement keeps the track: ``min_score`` reached, false alarm at most ``max_false_alarm``."""
+        return (result is not None and result.score >= self.min_score
+                and result.false_alarm <= self.max_false_alarm)
+
     def update(self, pyramid: EdgePyramid) -> ObjectState:
         result = predicted = None
         if self.T_camera_model is not None:
@@ -141,11 +154,10 @@ class ObjectTracker:
             start = self.T_camera_model if predicted is None else predicted[0].T_camera_model
             result = refine_pose(self.model, self.camera, pyramid, start, schedule=(first, (0, 3)),
                                  prior=None if predicted is None else predicted[0])
-            threshold = self.detector.min_score if self._to_confirm else self.min_score
             # A detected pose that drifts out of the detector's range is one the object is known not to have
             # (the turn of a symmetric part that the edges barely pin): it is dropped and searched for again.
             # A pose given by init_pose is the caller's to vouch for.
-            if result is None or result.score < threshold or (
+            if not self.believed(result) or (
                     self._in_range_only and not self.detector.in_range(result.T_camera_model)):
                 result, self._to_confirm = None, 0
             elif self._to_confirm:

@@ -20,9 +20,10 @@ from std_msgs.msg import Float64
 from visualization_msgs.msg import MarkerArray
 
 from ar_tracking.errors import ArTrackingError
-from ar_tracking.markerless.detect import Detector, PoseRange, train
+from ar_tracking.markerless.detect import DETECT_MAX_FALSE_ALARM, Detector, PoseRange, train
 from ar_tracking.markerless.model import ModelError, load_model
-from ar_tracking.markerless.tracker import MultiTracker, ObjectTracker, distance_from_camera_m, measure_pair
+from ar_tracking.markerless.tracker import (MAX_FALSE_ALARM, MultiTracker, ObjectTracker, distance_from_camera_m,
+                                            measure_pair)
 from ar_tracking.nodes.common import DiagnosedNode, declare, run_node
 from ar_tracking.nodes.image_input import ImageInput
 from ar_tracking.sync.stamp_sync import StampSynchronizer
@@ -54,6 +55,11 @@ class MarkerlessTrackerNode(DiagnosedNode):
         self.detect_min_score = declare(self, 'detect_min_score', 0.75, 'Score a detection must reach to be '
                                         'believed (stricter than min_score: no prior backs it)', low=0.0,
                                         high=1.0, read_only=True)
+        self.max_false_alarm = declare(self, 'max_false_alarm', MAX_FALSE_ALARM, 'Largest probability that the '
+                                       'clutter around a tracked pose matches as many of its edge samples by chance '
+                                       'for the track to be kept', low=0.0, high=1.0, read_only=True)
+        self.detect_max_false_alarm = declare(self, 'detect_max_false_alarm', DETECT_MAX_FALSE_ALARM, 'The same for '
+                                              'a detection to be believed', low=0.0, high=1.0, read_only=True)
         self.detect_effort = declare(self, 'detect_effort', 'fast', 'Detection effort: fast (0.3 s over the '
                                      'default range) or thorough (about twice the candidates, checked more finely)',
                                      read_only=True)
@@ -137,8 +143,10 @@ class MarkerlessTrackerNode(DiagnosedNode):
         try:
             trackers = [ObjectTracker(m, camera, Detector(m, camera, train(m, camera, self.pose_range, self.cache_dir,
                                                                              progress=False), self.detect_min_score,
-                                                                effort=self.detect_effort),
-                                      self.min_score, detect_every_n_frames=self.detect_every,
+                                                                effort=self.detect_effort,
+                                                                max_false_alarm=self.detect_max_false_alarm),
+                                      self.min_score, max_false_alarm=self.max_false_alarm,
+                                      detect_every_n_frames=self.detect_every,
                                       detect_budget=self.detect_budget, motion_sigma_m=self.motion_sigma_m,
                                       motion_sigma_deg=self.motion_sigma_deg,
                                       acceleration_sigma_m=self.acceleration_sigma_m,

@@ -29,7 +29,9 @@ approaches:
     title: zig-zag
     scenario: ../../bags/scenarios/zigzag.yaml
     parameters:
-      markerless_tracker: {distance_m: [0.5, 3.2]}
+      # The camera swings across: the tool's motion relative to it changes by up to 2.2 mm and 0.18 deg from
+      # one frame to the next (the demo's glide: 0.65 mm and 0.03 deg), which the demo's prior would resist.
+      markerless_tracker: {distance_m: [0.5, 3.2], acceleration_sigma_m: 0.005, acceleration_sigma_deg: 0.3}
   boom_straight_in:
     title: boom-occluded straight-in
     scenario: ../../bags/scenarios/boom_straight_in.yaml
