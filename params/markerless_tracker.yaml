@@ -9,6 +9,7 @@ markerless_tracker:
     detect_min_score: 0.75
     max_false_alarm: 0.001
     detect_max_false_alarm: 1.0e-08
+    turn_check_every_n_frames: 15
     detect_every_n_frames: 20
     detect_budget: 0
     detect_effort: fast

@@ -7,6 +7,7 @@ import trimesh
 from ar_tracking.camera.model import CameraModel
 from ar_tracking.geometry.transforms import make_transform, matrix_from_rpy
 from ar_tracking.markerless.model import ModelError, load_object_model
+from ar_tracking.markerless.refine import edge_pyramid
 from ar_tracking.markerless.scenes import Lighting, SceneObject, box_mesh, render_frame, textured_background
 from ar_tracking.markerless.tracker import MultiTracker, ObjectTracker, distance_from_camera_m, measure_pair
 
@@ -184,3 +185,33 @@ def test_a_detection_spread_over_frames(mesh_path):
     assert names[4] == 'lost' and names[-1] == 'tracking'
     back = names.index('tracking', 5)
     assert names[5:back] == ['lost'] * (back - 5) and back >= 6 and all(n == 'tracking' for n in names[back:])
+
+
+@pytest.mark.parametrize('every, turn_left_deg', [(0, (15, 60)), (3, (0, 3))])
+def test_a_turn_the_end_on_view_left_wrong_is_corrected(every, turn_left_deg):
+    """The demo's tool on the straight-in approach from 0.8 m, tracked from its true pose turned 42 deg about
+    its axis: seen from above it is round but for the corners of its base, and the refinement keeps the wrong
+    turn (a local minimum half a quarter-turn from the truth): 25 deg are left after a second (on the scenario's
+    own bag it stayed at 41-46 deg to the end). With the turn check the turn goes back to the truth."""
+    from pathlib import Path
+
+    from ar_tracking.geometry.transforms import rotvec_to_matrix
+    from ar_tracking.markerless.model import load_model
+    from ar_tracking.sim.scenario import Scenario
+    from ar_tracking.sim.scene import render_frame as render_scenario
+
+    root = Path(__file__).resolve().parents[1]
+    scenario = Scenario.from_yaml(root / 'bags/scenarios/straight_in.yaml')
+    tool = load_model(root / 'bags/meshes/tool.stl', units='m', name='tool')
+    tracker = ObjectTracker(tool, scenario.camera_model, turn_check_every_n_frames=every)
+    stamps = scenario.frame_times_ns()[120:135]
+    T = scenario.T_camera_object('tool', int(stamps[0]))
+    tracker.init_pose(T @ make_transform(rotvec_to_matrix([0, 0, np.radians(42)]), [0, 0, 0]))
+    for k, stamp in enumerate(stamps):
+        state = tracker.update(edge_pyramid(render_scenario(scenario, int(stamp), np.random.default_rng(k))))
+        assert state.state == 'tracking'
+    truth = scenario.T_camera_object('tool', int(stamps[-1]))
+    # The turn about the tool's axis (model z), modulo the base's quarter-turn symmetry.
+    R = truth[:3, :3].T @ state.T_camera_model[:3, :3]
+    turn = abs((np.degrees(np.arctan2(R[1, 0], R[0, 0])) + 45) % 90 - 45)
+    assert turn_left_deg[0] <= turn <= turn_left_deg[1]

@@ -11,7 +11,7 @@ from ar_tracking.errors import ArTrackingError
 
 def add_arguments(parser) -> None:
     from ar_tracking.markerless.detect import DETECT_MAX_FALSE_ALARM
-    from ar_tracking.markerless.tracker import MAX_FALSE_ALARM
+    from ar_tracking.markerless.tracker import MAX_FALSE_ALARM, TURN_CHECK_EVERY_N_FRAMES
 
     parser.add_argument('--model', action='append', required=True, metavar='FILE',
                         help='model file (STL, OBJ, PLY, OFF, DXF, .cao, or an image = planar template); repeatable')
@@ -34,6 +34,9 @@ def add_arguments(parser) -> None:
                         help='largest chance probability of a tracked pose\'s edge matches (default %(default)g)')
     parser.add_argument('--detect-max-false-alarm', type=float, default=DETECT_MAX_FALSE_ALARM,
                         help='the same for a detection (default %(default)g)')
+    parser.add_argument('--turn-check-every-n-frames', type=int, default=TURN_CHECK_EVERY_N_FRAMES,
+                        help='try a tracked pose turned about the line of sight once in this many frames '
+                             '(default %(default)d, 0: never)')
     parser.add_argument('--detect-effort', choices=('fast', 'thorough'), default='fast',
                         help='detection effort: fast, or thorough (2-3x slower, finds more near the camera)')
     parser.add_argument('--distance-m', type=float, nargs=2, default=(0.8, 2.5), help='detection distance range')
@@ -104,7 +107,8 @@ def run(args) -> int:
         shape = train(model, camera, pose_range, args.cache_dir)
         detector = Detector(model, camera, shape, args.detect_min_score, effort=args.detect_effort,
                             max_false_alarm=args.detect_max_false_alarm)
-        trackers.append(ObjectTracker(model, camera, detector, args.min_score, max_false_alarm=args.max_false_alarm))
+        trackers.append(ObjectTracker(model, camera, detector, args.min_score, max_false_alarm=args.max_false_alarm,
+                                      turn_check_every_n_frames=args.turn_check_every_n_frames))
     if args.init_pose != 'auto':
         for tracker, T in zip(trackers, read_init_poses(args.init_pose, len(trackers))):
             tracker.init_pose(T)

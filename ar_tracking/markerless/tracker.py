@@ -12,6 +12,15 @@ from ar_tracking.markerless.refine import EdgePyramid, PosePrior, covariance_at_
 # The false-alarm probability a tracked pose may have at most: the prior backs it, and on a small object
 # seen from afar (the tool at 1.5 m, a few dozen edge samples) a true pose reaches 1e-5..1e-6 now and then.
 MAX_FALSE_ALARM = 1e-3
+# The turn about the line of sight a tracked pose is tried at (``ObjectTracker._turned``), both ways, the
+# passes that refine it, and how many times less likely by chance (false alarm) the turned pose must be to
+# replace the tracked one: the support, which counts matched samples, hardly changes with a turn that hides
+# some edges and shows others.
+TURN_CHECK_DEG = 25.0
+# ... once in this many tracked frames (0: never).
+TURN_CHECK_EVERY_N_FRAMES = 15
+TURN_CHECK_SCHEDULE = ((1, 4), (0, 3), (0, 2))
+TURN_CHECK_MARGIN = 1e-6
 
 
 @dataclass
@@ -60,17 +69,23 @@ class ObjectTracker:
     (the motion a frame may bring) from the first tracked pose that has a covariance; after a
     detection or ``init_pose`` there is no prior (their poses' errors are not known), and a lost
     object starts afresh.
+
+    Once in ``turn_check_every_n_frames`` tracked frames the pose is also tried turned about the line of
+    sight (``_turned``) and replaced if that is far less likely by chance: the turn of a part that is
+    round seen end-on is not known until its detail shows, and the refinement does not leave the wrong one.
     """
 
     def __init__(self, model: ObjectModel, camera: CameraModel, detector: Detector | None = None,
                  min_score: float = 0.5, search_range_px: int = 6, detect_every_n_frames: int = 1,
                  confirm_frames: int = 1, detect_budget: int | None = None, motion_sigma_m: float = 0.02,
                  motion_sigma_deg: float = 2.0, acceleration_sigma_m: float = 0.005,
-                 acceleration_sigma_deg: float = 0.5, max_false_alarm: float = MAX_FALSE_ALARM):
-        if detect_every_n_frames < 1 or confirm_frames < 0 or (detect_budget is not None and detect_budget < 1):
-            raise ModelError(f'{model.path}: detect_every_n_frames and detect_budget must be at least 1 and '
-                             f'confirm_frames at least 0, got {detect_every_n_frames}, {detect_budget} and '
-                             f'{confirm_frames}')
+                 acceleration_sigma_deg: float = 0.5, max_false_alarm: float = MAX_FALSE_ALARM,
+                 turn_check_every_n_frames: int = TURN_CHECK_EVERY_N_FRAMES):
+        if (detect_every_n_frames < 1 or confirm_frames < 0 or turn_check_every_n_frames < 0
+                or (detect_budget is not None and detect_budget < 1)):
+            raise ModelError(f'{model.path}: detect_every_n_frames and detect_budget must be at least 1, '
+                             f'confirm_frames and turn_check_every_n_frames at least 0, got {detect_every_n_frames}, '
+                             f'{detect_budget}, {confirm_frames} and {turn_check_every_n_frames}')
         if min(motion_sigma_m, motion_sigma_deg, acceleration_sigma_m, acceleration_sigma_deg) <= 0:
             raise ModelError(f'{model.path}: motion_sigma_m, motion_sigma_deg, acceleration_sigma_m and '
                              f'acceleration_sigma_deg must be positive, got {motion_sigma_m}, {motion_sigma_deg}, '
@@ -78,6 +93,7 @@ class ObjectTracker:
         self.model, self.camera, self.detector = model, camera, detector
         self.min_score = min_score
         self.max_false_alarm = max_false_alarm
+        self.turn_check_every_n_frames = int(turn_check_every_n_frames)
         self.search_range_px = search_range_px
         self.detect_every_n_frames = int(detect_every_n_frames)
         self.confirm_frames = int(confirm_frames)
@@ -95,6 +111,7 @@ class ObjectTracker:
         self.state = 'searching'
         self.detection_attempts = 0
         self._untracked_frames = 0
+        self._tracked_frames = 0
         self._to_confirm = 0
 
     def init_pose(self, T_camera_model: np.ndarray) -> None:
@@ -145,6 +162,28 @@ class ObjectTracker:
         return (result is not None and result.score >= self.min_score
                 and result.false_alarm <= self.max_false_alarm)
 
+    def _turned(self, pyramid: EdgePyramid, result):
+        """The tracked pose turned by +-TURN_CHECK_DEG about the line of sight through its reference point and
+        refined, the less likely by chance if it keeps the track and its false alarm is at most TURN_CHECK_MARGIN
+        times that of ``result``; else None.
+
+        Seen end-on, a part that is round but for a detail (the demo's tool: a flange hiding all but the
+        corners of a square base) is tracked at whatever turn it was found with; once the detail shows, the
+        refinement sits in the local minimum half a symmetry away and does not leave it.
+        """
+        T = result.T_camera_model
+        ref = T[:3, :3] @ self.model.reference_point + T[:3, 3]
+        best = None
+        for sign in (1.0, -1.0):
+            R = rotvec_to_matrix(sign * np.radians(TURN_CHECK_DEG) * ref / np.linalg.norm(ref)) @ T[:3, :3]
+            start = make_transform(R, ref - R @ self.model.reference_point)
+            turned = refine_pose(self.model, self.camera, pyramid, start, schedule=TURN_CHECK_SCHEDULE)
+            if (self.believed(turned) and turned.false_alarm < TURN_CHECK_MARGIN * result.false_alarm
+                    and (best is None or turned.false_alarm < best.false_alarm)
+                    and not (self._in_range_only and not self.detector.in_range(turned.T_camera_model))):
+                best = turned
+        return best
+
     def update(self, pyramid: EdgePyramid) -> ObjectState:
         result = predicted = None
         if self.T_camera_model is not None:
@@ -162,6 +201,11 @@ class ObjectTracker:
                 result, self._to_confirm = None, 0
             elif self._to_confirm:
                 self._to_confirm -= 1
+            elif self.turn_check_every_n_frames and self._tracked_frames % self.turn_check_every_n_frames == 0:
+                turned = self._turned(pyramid, result)
+                if turned is not None:
+                    # A pose the motion did not bring: the velocity starts afresh from it.
+                    result, predicted = turned, None
         if result is None and self.detector is not None:
             if self._untracked_frames % self.detect_every_n_frames == 0:
                 self.detection_attempts += 1
@@ -187,6 +231,7 @@ class ObjectTracker:
             self.state = unconfirmed
             return ObjectState(self.model.name, self.state)
         self.state = 'tracking'
+        self._tracked_frames += 1
         self._untracked_frames = 0
         self._search = None
         ref = result.T_camera_model[:3, :3] @ self.model.reference_point + result.T_camera_model[:3, 3]

@@ -22,8 +22,8 @@ from visualization_msgs.msg import MarkerArray
 from ar_tracking.errors import ArTrackingError
 from ar_tracking.markerless.detect import DETECT_MAX_FALSE_ALARM, Detector, PoseRange, train
 from ar_tracking.markerless.model import ModelError, load_model
-from ar_tracking.markerless.tracker import (MAX_FALSE_ALARM, MultiTracker, ObjectTracker, distance_from_camera_m,
-                                            measure_pair)
+from ar_tracking.markerless.tracker import (MAX_FALSE_ALARM, TURN_CHECK_EVERY_N_FRAMES, MultiTracker, ObjectTracker,
+                                            distance_from_camera_m, measure_pair)
 from ar_tracking.nodes.common import DiagnosedNode, declare, run_node
 from ar_tracking.nodes.image_input import ImageInput
 from ar_tracking.sync.stamp_sync import StampSynchronizer
@@ -60,6 +60,10 @@ class MarkerlessTrackerNode(DiagnosedNode):
                                        'for the track to be kept', low=0.0, high=1.0, read_only=True)
         self.detect_max_false_alarm = declare(self, 'detect_max_false_alarm', DETECT_MAX_FALSE_ALARM, 'The same for '
                                               'a detection to be believed', low=0.0, high=1.0, read_only=True)
+        self.turn_check_every = declare(self, 'turn_check_every_n_frames', TURN_CHECK_EVERY_N_FRAMES, 'Once in this '
+                                        'many tracked frames, try the pose turned +-25 deg about the line of sight '
+                                        'and keep it if far less likely by chance (0: never)', low=0, high=100000,
+                                        read_only=True)
         self.detect_effort = declare(self, 'detect_effort', 'fast', 'Detection effort: fast (0.3 s over the '
                                      'default range) or thorough (about twice the candidates, checked more finely)',
                                      read_only=True)
@@ -146,6 +150,7 @@ class MarkerlessTrackerNode(DiagnosedNode):
                                                                 effort=self.detect_effort,
                                                                 max_false_alarm=self.detect_max_false_alarm),
                                       self.min_score, max_false_alarm=self.max_false_alarm,
+                                      turn_check_every_n_frames=self.turn_check_every,
                                       detect_every_n_frames=self.detect_every,
                                       detect_budget=self.detect_budget, motion_sigma_m=self.motion_sigma_m,
                                       motion_sigma_deg=self.motion_sigma_deg,
