@@ -17,8 +17,10 @@ MAX_FALSE_ALARM = 1e-3
 # replace the tracked one: the support, which counts matched samples, hardly changes with a turn that hides
 # some edges and shows others.
 TURN_CHECK_DEG = 25.0
-# ... once in this many tracked frames (0: never).
+# ... once in this many tracked frames (0: never), when the turn is that uncertain (one sigma, degrees): on the
+# demo's tool end-on 6.7-7.6 deg, once its base shows 0.2-0.7.
 TURN_CHECK_EVERY_N_FRAMES = 15
+TURN_CHECK_SIGMA_DEG = 2.0
 TURN_CHECK_SCHEDULE = ((1, 4), (0, 3), (0, 2))
 TURN_CHECK_MARGIN = 1e-6
 
@@ -70,9 +72,10 @@ class ObjectTracker:
     detection or ``init_pose`` there is no prior (their poses' errors are not known), and a lost
     object starts afresh.
 
-    Once in ``turn_check_every_n_frames`` tracked frames the pose is also tried turned about the line of
-    sight (``_turned``) and replaced if that is far less likely by chance: the turn of a part that is
-    round seen end-on is not known until its detail shows, and the refinement does not leave the wrong one.
+    Once in ``turn_check_every_n_frames`` tracked frames, if the turn about the line of sight is uncertain
+    (TURN_CHECK_SIGMA_DEG), the pose is also tried turned about it (``_turned``) and replaced if that is far
+    less likely by chance: the turn of a part that is round seen end-on is not known until its detail shows,
+    and the refinement does not leave the wrong one.
     """
 
     def __init__(self, model: ObjectModel, camera: CameraModel, detector: Detector | None = None,
@@ -162,6 +165,15 @@ class ObjectTracker:
         return (result is not None and result.score >= self.min_score
                 and result.false_alarm <= self.max_false_alarm)
 
+    def _turn_sigma_deg(self, result) -> float:
+        """One sigma of a refined pose's turn about the line of sight through its reference point, degrees
+        (infinite when no edge matched)."""
+        T = result.T_camera_model
+        ray = T[:3, :3] @ self.model.reference_point + T[:3, 3]
+        ray /= np.linalg.norm(ray)
+        variance = float(ray @ result.covariance[3:, 3:] @ ray)
+        return float(np.degrees(np.sqrt(variance))) if np.isfinite(variance) else np.inf
+
     def _turned(self, pyramid: EdgePyramid, result):
         """The tracked pose turned by +-TURN_CHECK_DEG about the line of sight through its reference point and
         refined, the less likely by chance if it keeps the track and its false alarm is at most TURN_CHECK_MARGIN
@@ -201,7 +213,8 @@ class ObjectTracker:
                 result, self._to_confirm = None, 0
             elif self._to_confirm:
                 self._to_confirm -= 1
-            elif self.turn_check_every_n_frames and self._tracked_frames % self.turn_check_every_n_frames == 0:
+            elif (self.turn_check_every_n_frames and self._tracked_frames % self.turn_check_every_n_frames == 0
+                  and self._turn_sigma_deg(result) > TURN_CHECK_SIGMA_DEG):
                 turned = self._turned(pyramid, result)
                 if turned is not None:
                     # A pose the motion did not bring: the velocity starts afresh from it.

@@ -61,8 +61,9 @@ class MarkerlessTrackerNode(DiagnosedNode):
         self.detect_max_false_alarm = declare(self, 'detect_max_false_alarm', DETECT_MAX_FALSE_ALARM, 'The same for '
                                               'a detection to be believed', low=0.0, high=1.0, read_only=True)
         self.turn_check_every = declare(self, 'turn_check_every_n_frames', TURN_CHECK_EVERY_N_FRAMES, 'Once in this '
-                                        'many tracked frames, try the pose turned +-25 deg about the line of sight '
-                                        'and keep it if far less likely by chance (0: never)', low=0, high=100000,
+                                        'many tracked frames, if its turn about the line of sight is uncertain, try '
+                                        'the pose turned +-25 deg about it and keep that if far less likely by '
+                                        'chance (0: never)', low=0, high=100000,
                                         read_only=True)
         self.detect_effort = declare(self, 'detect_effort', 'fast', 'Detection effort: fast (0.3 s over the '
                                      'default range) or thorough (about twice the candidates, checked more finely)',
