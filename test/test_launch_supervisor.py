@@ -55,6 +55,19 @@ def test_a_respawn_node_restarts_until_the_graph_is_stopped(tmp_path):
     assert '/flaky exited with code 5; respawning in 0.1 s' in log
 
 
+@pytest.mark.parametrize('on_sigint, code, exit_code, words', [
+    # No handler yet (a node still importing): Python dies by the signal, which is the stop asked for.
+    ('', 0, -signal.SIGINT, '/starting was killed by SIGINT (exit code -2) before it could handle it'),
+    ('signal.signal(signal.SIGINT, lambda *a: sys.exit(3)); ', 1, 3, '/starting exited with code 3 while stopping'),
+])
+def test_a_node_stopped_by_the_forwarded_signal_itself_stopped_cleanly(on_sigint, code, exit_code, words):
+    starting = f'import os, signal, sys, time; {on_sigint}os.kill(os.getppid(), signal.SIGINT); time.sleep(60)'
+    result, summary, log = run([child('/starting', starting)])
+    assert result == code, log
+    assert summary[0]['exit_codes'] == [exit_code]
+    assert words in log
+
+
 def test_a_node_that_ignores_sigint_is_escalated(tmp_path):
     stubborn = ('import os, signal, time; signal.signal(signal.SIGINT, signal.SIG_IGN); '
                 'signal.signal(signal.SIGTERM, signal.SIG_IGN); os.kill(os.getppid(), signal.SIGINT); time.sleep(60)')

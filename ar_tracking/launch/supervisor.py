@@ -151,18 +151,25 @@ class Supervisor:
                 for child in list(running):
                     if child.process.poll() is not None:
                         running.remove(child)
-                        clean = self._reap(child) and clean
+                        clean = self._reap(child, sig if stage == 0 else None) and clean
                 time.sleep(POLL_S)
             self._signals.clear()
         return clean and not running
 
-    def _reap(self, child: _Child) -> bool:
+    def _reap(self, child: _Child, forwarded: int | None) -> bool:
+        """Record a child's exit while stopping; True if it stopped cleanly: with 0, or killed by the
+        ``forwarded`` stop signal itself, as a node still starting up (no handler yet: a respawned one
+        still importing rclpy) is."""
         code = child.process.returncode
         child.exit_codes.append(code)
         child.process = None
-        if code != 0:
-            self._log(f'{child.spec.label} {describe_exit(code)} while stopping')
-        return code == 0
+        if code == 0:
+            return True
+        if forwarded is not None and code == -forwarded:
+            self._log(f'{child.spec.label} {describe_exit(code)} before it could handle it')
+            return True
+        self._log(f'{child.spec.label} {describe_exit(code)} while stopping')
+        return False
 
     def summary(self) -> list:
         return [{'name': c.spec.label, 'pids': c.pids, 'exit_codes': c.exit_codes,
