@@ -797,11 +797,9 @@ class Detector:
         starts = [start]
         # The tilts and the final passes stay within a view step of the start: its self-occlusion serves them all.
         occlusion = None if self.model.convex else self_occlusion_map(self.model, self.camera, start.T_camera_model)
-        ref = start.T_camera_model[:3, :3] @ self.model.reference_point + start.T_camera_model[:3, 3]
         axes = np.radians(TILT_DEG) * np.array([[1.0, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0]])
         for axis in axes if tilts else ():
-            R = rotvec_to_matrix(axis) @ start.T_camera_model[:3, :3]
-            T = make_transform(R, ref - R @ self.model.reference_point)
+            T = self.model.turned_about_reference(start.T_camera_model, axis)
             tilted = refine_pose(self.model, self.camera, pyramid, T, schedule=TILT_SCHEDULE, iterations=6,
                                  max_samples=200, occlusion=occlusion)
             if tilted is not None:

@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 
 from ar_tracking.errors import ArTrackingError
+from ar_tracking.geometry.transforms import make_transform, rotvec_to_matrix
 from ar_tracking.meshes import LOADERS, UNIT_SCALE, MeshFileError, load_mesh
 from ar_tracking.render.visibility import edge_table
 
@@ -50,6 +51,13 @@ class ObjectModel:
             n = np.cross(b - a, c - a)
             self.face_normals = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-18)
         self.size_m = float(np.linalg.norm(np.ptp(self.vertices, axis=0)))
+
+    def turned_about_reference(self, T_camera_model: np.ndarray, rotvec_camera) -> np.ndarray:
+        """T_camera_model turned by a rotation vector given in camera axes, about the model's reference point
+        (which stays where it was in the camera frame)."""
+        ref = T_camera_model[:3, :3] @ self.reference_point + T_camera_model[:3, 3]
+        R = rotvec_to_matrix(rotvec_camera) @ T_camera_model[:3, :3]
+        return make_transform(R, ref - R @ self.reference_point)
 
     @property
     def T_reference_model(self) -> np.ndarray:

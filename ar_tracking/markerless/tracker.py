@@ -23,6 +23,12 @@ TURN_CHECK_EVERY_N_FRAMES = 15
 TURN_CHECK_SIGMA_DEG = 2.0
 TURN_CHECK_SCHEDULE = ((1, 4), (0, 3), (0, 2))
 TURN_CHECK_MARGIN = 1e-6
+# The motion prior's defaults (``ObjectTracker``): a frame's motion before the velocity is known, and how much
+# the velocity changes from one frame to the next (one sigma each; of the reference point, and of the rotation).
+MOTION_SIGMA_M = 0.02
+MOTION_SIGMA_DEG = 2.0
+ACCELERATION_SIGMA_M = 0.005
+ACCELERATION_SIGMA_DEG = 0.5
 
 
 @dataclass
@@ -80,9 +86,9 @@ class ObjectTracker:
 
     def __init__(self, model: ObjectModel, camera: CameraModel, detector: Detector | None = None,
                  min_score: float = 0.5, search_range_px: int = 6, detect_every_n_frames: int = 1,
-                 confirm_frames: int = 1, detect_budget: int | None = None, motion_sigma_m: float = 0.02,
-                 motion_sigma_deg: float = 2.0, acceleration_sigma_m: float = 0.005,
-                 acceleration_sigma_deg: float = 0.5, max_false_alarm: float = MAX_FALSE_ALARM,
+                 confirm_frames: int = 1, detect_budget: int | None = None, motion_sigma_m: float = MOTION_SIGMA_M,
+                 motion_sigma_deg: float = MOTION_SIGMA_DEG, acceleration_sigma_m: float = ACCELERATION_SIGMA_M,
+                 acceleration_sigma_deg: float = ACCELERATION_SIGMA_DEG, max_false_alarm: float = MAX_FALSE_ALARM,
                  turn_check_every_n_frames: int = TURN_CHECK_EVERY_N_FRAMES):
         if (detect_every_n_frames < 1 or confirm_frames < 0 or turn_check_every_n_frames < 0
                 or (detect_budget is not None and detect_budget < 1)):
@@ -184,11 +190,10 @@ class ObjectTracker:
         refinement sits in the local minimum half a symmetry away and does not leave it.
         """
         T = result.T_camera_model
-        ref = T[:3, :3] @ self.model.reference_point + T[:3, 3]
+        ray = T[:3, :3] @ self.model.reference_point + T[:3, 3]
         best = None
         for sign in (1.0, -1.0):
-            R = rotvec_to_matrix(sign * np.radians(TURN_CHECK_DEG) * ref / np.linalg.norm(ref)) @ T[:3, :3]
-            start = make_transform(R, ref - R @ self.model.reference_point)
+            start = self.model.turned_about_reference(T, sign * np.radians(TURN_CHECK_DEG) * ray / np.linalg.norm(ray))
             turned = refine_pose(self.model, self.camera, pyramid, start, schedule=TURN_CHECK_SCHEDULE)
             if (self.believed(turned) and turned.false_alarm < TURN_CHECK_MARGIN * result.false_alarm
                     and (best is None or turned.false_alarm < best.false_alarm)

@@ -22,8 +22,9 @@ from visualization_msgs.msg import MarkerArray
 from ar_tracking.errors import ArTrackingError
 from ar_tracking.markerless.detect import DETECT_MAX_FALSE_ALARM, Detector, PoseRange, train
 from ar_tracking.markerless.model import ModelError, load_model
-from ar_tracking.markerless.tracker import (MAX_FALSE_ALARM, TURN_CHECK_EVERY_N_FRAMES, MultiTracker, ObjectTracker,
-                                            distance_from_camera_m, measure_pair)
+from ar_tracking.markerless.tracker import (ACCELERATION_SIGMA_DEG, ACCELERATION_SIGMA_M, MAX_FALSE_ALARM,
+                                            MOTION_SIGMA_DEG, MOTION_SIGMA_M, TURN_CHECK_EVERY_N_FRAMES, MultiTracker,
+                                            ObjectTracker, distance_from_camera_m, measure_pair)
 from ar_tracking.nodes.common import DiagnosedNode, declare, run_node
 from ar_tracking.nodes.image_input import ImageInput
 from ar_tracking.sync.stamp_sync import StampSynchronizer
@@ -74,18 +75,18 @@ class MarkerlessTrackerNode(DiagnosedNode):
         self.detect_budget = declare(self, 'detect_budget', 0, 'Candidates a detection attempt refines; the next '
                                      'attempt goes on with the rest (0: all at once)', low=0, high=1000,
                                      read_only=True) or None
-        self.motion_sigma_m = declare(self, 'motion_sigma_m', 0.02, 'Tracking prior: motion of an object\'s reference '
-                                      'point from one frame to the next (one sigma) before its velocity is known, m',
-                                      low=1e-5, high=10.0, read_only=True)
-        self.motion_sigma_deg = declare(self, 'motion_sigma_deg', 2.0, 'Tracking prior: rotation of an object from one '
-                                        'frame to the next (one sigma) before its velocity is known, deg', low=0.01,
-                                        high=180.0, read_only=True)
-        self.acceleration_sigma_m = declare(self, 'acceleration_sigma_m', 0.005, 'Tracking prior: change of the '
-                                            'reference point\'s motion per frame from one frame to the next (one '
-                                            'sigma), m', low=1e-6, high=10.0, read_only=True)
-        self.acceleration_sigma_deg = declare(self, 'acceleration_sigma_deg', 0.5, 'Tracking prior: change of the '
-                                              'rotation per frame from one frame to the next (one sigma), deg',
-                                              low=0.001, high=180.0, read_only=True)
+        self.motion_sigma_m = declare(self, 'motion_sigma_m', MOTION_SIGMA_M, 'Tracking prior: motion of an '
+                                      'object\'s reference point from one frame to the next (one sigma) before its '
+                                      'velocity is known, m', low=1e-5, high=10.0, read_only=True)
+        self.motion_sigma_deg = declare(self, 'motion_sigma_deg', MOTION_SIGMA_DEG, 'Tracking prior: rotation of an '
+                                        'object from one frame to the next (one sigma) before its velocity is known, '
+                                        'deg', low=0.01, high=180.0, read_only=True)
+        self.acceleration_sigma_m = declare(self, 'acceleration_sigma_m', ACCELERATION_SIGMA_M, 'Tracking prior: '
+                                            'change of the reference point\'s motion per frame from one frame to the '
+                                            'next (one sigma), m', low=1e-6, high=10.0, read_only=True)
+        self.acceleration_sigma_deg = declare(self, 'acceleration_sigma_deg', ACCELERATION_SIGMA_DEG, 'Tracking '
+                                              'prior: change of the rotation per frame from one frame to the next '
+                                              '(one sigma), deg', low=0.001, high=180.0, read_only=True)
         self.pose_range = PoseRange(
             longitude_deg=tuple(declare(self, 'longitude_deg', [-30.0, 30.0], 'Detection: longitude range, deg',
                                         read_only=True)),
