@@ -14,6 +14,7 @@ $(PY):
 $(STAMP): $(PY) setup.py constraints.txt
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -c constraints.txt -e '.[ros,test]'
+	$(PY) -m ar_tracking.compile_kernels
 	touch $(STAMP)
 
 demo: $(STAMP)

@@ -56,6 +56,7 @@ setup(
         'pupil-apriltags',
         'ezdxf',
         'imageio-ffmpeg',
+        'numba',  # the rasteriser's, the markerless refinement's and detection's inner loops
     ],
     extras_require={
         # On a machine without ROS from apt, rclpy and the standard messages come from PyPI.

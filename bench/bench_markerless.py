@@ -6,7 +6,9 @@ poses it finds (translation within 1 % of the distance; rotation error up to the
 symmetries) and how many frames without the object it wrongly reports a pose in; and OpenCV
 matchTemplate over the same views, rotations and scales as the baseline, with the ratio.
 Threads are pinned to one (OpenCV, BLAS) and times are CPU times of this process, so other
-load on the machine does not inflate them; wall times are printed beside.
+load on the machine does not inflate them; wall times are printed beside. The compiled (numba)
+kernels run once before anything is timed: a fresh install compiles them on first use (the time is
+printed) and caches them on disk.
 """
 import os
 
@@ -108,6 +110,11 @@ def main():
         frames.append(render_frame(CAMERA, [SceneObject(model.vertices, model.faces, T)], background,
                                    rng=np.random.default_rng(k)))
         truth.append(T)
+    with Clock() as clock:
+        warm_up = ObjectTracker(model, CAMERA)
+        warm_up.init_pose(truth[0])
+        warm_up.update(edge_pyramid(frames[0]))
+    print(f'first refinement (compiles the kernels unless cached): {clock.wall:.2f} s')
     tracker = ObjectTracker(model, CAMERA)
     tracker.init_pose(truth[0])
     errors = []
@@ -127,6 +134,7 @@ def main():
         with Clock() as clock:
             shape = train(subject, CAMERA, pose_range, progress=False)
             detector = Detector(subject, CAMERA, shape)
+        detector.detect(edge_pyramid(frames[0]))   # the timed trials start with the kernels compiled
         print(f'training {subject.name}: {len(shape.views)} views -> {detector.n_templates} templates in '
               f'{clock.cpu:.2f} s CPU')
         detect_s, found, rotation_errors, scenes = detection_trials(subject, detector, background, trials)

@@ -36,6 +36,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from numba import njit
 
 from ar_tracking.camera.model import CameraModel
 from ar_tracking.errors import ArTrackingError
@@ -345,19 +346,33 @@ def _best_per_place(score: np.ndarray, pixels: np.ndarray, per_place: int) -> np
     return order[rank < per_place]
 
 
-def _best_rows(scores: np.ndarray, m: int) -> np.ndarray:
-    """(columns, m): the rows of the m best scores of every column. A few argmax passes, each
-    masking what it found: partitioning every column of a tall matrix costs several times more."""
-    columns = np.arange(scores.shape[1])
-    picks, saved = [], []
-    for _ in range(m):
-        best = scores.argmax(axis=0)
-        picks.append(best)
-        saved.append(scores[best, columns])
-        scores[best, columns] = -np.inf
-    for best, value in zip(picks, saved):
-        scores[best, columns] = value
-    return np.stack(picks, axis=1)
+@njit(cache=True, nogil=True)
+def _keep_if_better(values, indices, v, index):
+    """Insert (v, index) into ``values`` (sorted best first) and ``indices`` if v beats the last, which drops out."""
+    i = values.size - 1
+    if v > values[i]:
+        while i > 0 and v > values[i - 1]:
+            values[i], indices[i] = values[i - 1], indices[i - 1]
+            i -= 1
+        values[i], indices[i] = v, index
+
+
+@njit(cache=True, nogil=True)
+def _best_matches(scores, busy, k, m):
+    """In one pass over the (templates, positions) ``scores``, positions not ``busy`` scoring 0: the k best
+    positions of every template and the m best templates of every position, as (indices, scores) each,
+    best first (ties: the first)."""
+    n_t, n_p = scores.shape
+    best = np.zeros((n_t, k), np.int64)
+    best_score = np.full((n_t, k), -np.inf, np.float32)
+    own = np.zeros((n_p, m), np.int64)
+    own_score = np.full((n_p, m), -np.inf, np.float32)
+    for t in range(n_t):
+        for p in range(n_p):
+            v = scores[t, p] if busy[p] else np.float32(0.0)
+            _keep_if_better(best_score[t], best[t], v, p)
+            _keep_if_better(own_score[p], own[p], v, t)
+    return best, best_score, own, own_score
 
 
 def _shifted_responses(response: np.ndarray, keys: np.ndarray, pad: int, grid_shape: tuple,
@@ -387,11 +402,24 @@ def _best_shifted_mean(flat: np.ndarray, index: np.ndarray, width: int, radius: 
     shift within +-radius pixels (row width ``width``): shape index.shape[:-1] + ((2 radius + 1)^2,),
     shifts row-major from (-radius, -radius)."""
     side = 2 * radius + 1
-    out = np.empty(index.shape[:-1] + (side * side,), np.float32)
-    for k in range(side * side):
-        dy, dx = divmod(k, side)
-        out[..., k] = flat[index + ((dy - radius) * width + dx - radius)].sum(axis=-1, dtype=np.int32)
-    return out * np.float32(1.0 / (255 * index.shape[-1]))
+    dy, dx = np.divmod(np.arange(side * side), side)
+    shifts = (dy - radius) * width + dx - radius
+    sums = _shifted_sums(flat, index.reshape(-1, index.shape[-1]), shifts)
+    return sums.reshape(index.shape[:-1] + (side * side,)).astype(np.float32) * np.float32(1.0 / (255 * index.shape[-1]))
+
+
+@njit(cache=True, nogil=True)
+def _shifted_sums(flat, index, shifts):
+    """(R, S) int32: per row of ``index`` (R, N), the sum of ``flat`` at its points moved by each of ``shifts``.
+    Compiled: a shift's points are a scattered gather, but a point's shifts are a few short runs of one
+    neighbourhood, which a loop reads from cache."""
+    out = np.zeros((index.shape[0], shifts.size), np.int32)
+    for row in range(index.shape[0]):
+        for n in range(index.shape[1]):
+            base = index[row, n]
+            for k in range(shifts.size):
+                out[row, k] += flat[base + shifts[k]]
+    return out
 
 
 def _thin_votes(pyramid, level: int, cache: dict) -> list:
@@ -565,19 +593,17 @@ class Detector:
             if not busy.any():
                 continue
             scores = rows @ _shifted_responses(response, keys, pad, ys.shape, self.effort.grid_step_px)
-            scores[:, ~busy] = 0
             xs, ys = xs.reshape(-1), ys.reshape(-1)
             n_t, n_p = scores.shape
             # Near the object the coarse scores saturate: keep a few positions per template, not just one.
-            k = min(POSITIONS_PER_TEMPLATE, n_p)
-            best = np.argpartition(scores, n_p - k, axis=1)[:, n_p - k:]
-            t, j = np.nonzero(np.take_along_axis(scores, best, axis=1) >= self.coarse_min_score)
-            position = best[t, j]
             # Clutter elsewhere can take every template's best positions: each position also keeps its
             # own best templates, so the object is among the matches wherever it is.
-            own = _best_rows(scores, min(TEMPLATES_PER_POSITION, n_t))
+            best, best_score, own, own_score = _best_matches(scores, busy, min(POSITIONS_PER_TEMPLATE, n_p),
+                                                             min(TEMPLATES_PER_POSITION, n_t))
+            t, j = np.nonzero(best_score >= self.coarse_min_score)
+            position = best[t, j]
             p2, t2 = np.repeat(np.arange(n_p), own.shape[1]), own.reshape(-1)
-            keep = scores[t2, p2] >= self.coarse_min_score
+            keep = own_score.reshape(-1) >= self.coarse_min_score
             pairs = np.unique(np.concatenate([t * n_p + position, t2[keep] * n_p + p2[keep]]))
             t, position = pairs // n_p, pairs % n_p
             *_, fine, step = self._fine[level]

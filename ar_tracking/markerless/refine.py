@@ -23,8 +23,9 @@ import numpy as np
 from scipy.special import bdtrc
 
 from ar_tracking.camera.model import CameraModel
-from ar_tracking.geometry.transforms import matrix_to_rotvec, rotvec_to_matrix, make_transform, skew
+from ar_tracking.geometry.transforms import skew
 from ar_tracking.markerless.edges import EdgeSamples, sample_visible, self_occlusion_map
+from ar_tracking.markerless.gauss_newton import TUKEY_C, gauss_newton, normal_jacobian, pose_offset
 from ar_tracking.markerless.model import ObjectModel
 from ar_tracking.render.visibility import OcclusionMap
 
@@ -42,11 +43,9 @@ CHANCE_SHIFT_PX = 4.0
 CHANCE_SAMPLES = 64
 _CHANCE_SHIFTS = CHANCE_SHIFT_PX * np.column_stack([np.cos(np.arange(8) * np.pi / 4),
                                                     np.sin(np.arange(8) * np.pi / 4)])
-TUKEY_C = 4.685
-# Step (metres and radians) below which the pose has converged.
-CONVERGED = 1e-5
 # Translation and rotation about the optical axis: the similarity-like part of a pose.
 IN_PLANE = np.array([0, 1, 2, 5])
+ALL_DOF = np.arange(6)
 # Smoothing (pixels) of the full-resolution image before its gradient: narrow, so edges a pixel or two
 # apart stay apart. (A lit cylinder's sloped rim does not shift its gradient peak measurably: on the
 # demo's tool at the true pose the outline samples find their edges at +0.03 px median; what a wider blur
@@ -153,8 +152,7 @@ class PosePrior:
 
     def offset(self, T: np.ndarray) -> np.ndarray:
         """(6,) the left perturbation [t, w] that takes the prior's pose to ``T``."""
-        dR = T[:3, :3] @ self.T_camera_model[:3, :3].T
-        return np.concatenate([T[:3, 3] - dR @ self.T_camera_model[:3, 3], matrix_to_rotvec(dR)])
+        return pose_offset(T[:3, :3], T[:3, 3], self.T_camera_model[:3, :3], self.T_camera_model[:3, 3])
 
 
 @dataclass
@@ -176,92 +174,8 @@ class RefineResult:
     false_alarm: float
 
 
-def _normal_jacobian(camera: CameraModel, P: np.ndarray, normals: np.ndarray) -> np.ndarray:
-    """(S, 6): d(ideal pixel . normal)/d(left se(3) perturbation [t, w]) at camera-frame points P.
-
-    The point moves by dt + w x P, so the row is a = n^T d(pixel)/dP for the translation and
-    (P x a) for the rotation.
-    """
-    x, y, z = P[:, 0], P[:, 1], P[:, 2]
-    iz = 1.0 / z
-    a0 = normals[:, 0] * camera.fx * iz
-    a1 = normals[:, 1] * camera.fy * iz
-    a2 = -(a0 * x + a1 * y) * iz
-    return np.column_stack([a0, a1, a2, y * a2 - z * a1, z * a0 - x * a2, x * a1 - y * a0])
-
-
 def _ideal(camera: CameraModel, pixels: np.ndarray) -> np.ndarray:
     return pixels if not np.any(camera.D) else camera.undistort_pixels(pixels)
-
-
-def _tukey(residual: np.ndarray, floor: float) -> tuple[np.ndarray, float]:
-    sigma = max(1.4826 * float(np.median(np.abs(residual))), floor)
-    u = residual / (TUKEY_C * sigma)
-    return np.where(np.abs(u) < 1, (1 - u * u) ** 2, 0.0), sigma
-
-
-def _residuals(camera, T, points_model, targets_ideal, normals_ideal, valid):
-    """Signed distance of each projected sample to its nearest edge hypothesis, and the camera-frame points."""
-    P = points_model @ T[:3, :3].T + T[:3, 3]
-    uv = camera.project_ideal(P)
-    r_all = np.where(valid, np.einsum('ij,imj->im', normals_ideal, uv[:, None, :] - targets_ideal), np.inf)
-    return r_all[np.arange(len(P)), np.argmin(np.abs(r_all), axis=1)], P
-
-
-def _tukey_cost(r: np.ndarray, sigma: float) -> float:
-    u2 = np.minimum((r / (TUKEY_C * sigma)) ** 2, 1.0)
-    return float(np.sum(1 - (1 - u2) ** 3))
-
-
-def _gauss_newton(camera, T, points_model, targets_ideal, normals_ideal, valid, floor_px, iterations,
-                  free=slice(None), prior: PosePrior | None = None):
-    """Robust Levenberg-Marquardt over fixed edge hypotheses, on the pose parameters ``free`` selects.
-
-    Each iteration every sample takes its hypothesis nearest the model; a step is kept
-    only if the Tukey cost falls, so a coarse level full of wrong hypotheses cannot throw
-    the pose away. ``targets_ideal`` (S, M, 2), ``normals_ideal`` (S, 2), ``valid`` (S, M).
-    With a ``prior``, its information (in edge residuals' units: times the noise sigma squared and
-    EDGE_ERROR_SHARING) adds to the normal matrix and its quadratic cost to the Tukey cost, whose
-    small-residual part is 3 / TUKEY_C^2 times the sum of squared residuals over sigma squared.
-    """
-    lam = 1e-3
-    information = None if prior is None else prior.information()[free][:, free]
-
-    def cost_of(T, r, sigma):
-        cost = _tukey_cost(r, sigma)
-        if information is not None:
-            x = prior.offset(T)[free]
-            cost += 3.0 / TUKEY_C ** 2 * EDGE_ERROR_SHARING * float(x @ information @ x)
-        return cost
-
-    r, P = _residuals(camera, T, points_model, targets_ideal, normals_ideal, valid)
-    for _ in range(iterations):
-        weights, sigma = _tukey(r, floor_px)
-        if np.count_nonzero(weights) < 6:
-            break
-        cost = cost_of(T, r, sigma)
-        J = _normal_jacobian(camera, P, normals_ideal)[:, free]
-        Jw = J * weights[:, None]
-        H = Jw.T @ J
-        g = Jw.T @ r
-        if information is not None:
-            scale = EDGE_ERROR_SHARING * sigma ** 2
-            H = H + scale * information
-            g = g + scale * information @ prior.offset(T)[free]
-        for _ in range(5):
-            delta = np.zeros(6)
-            delta[free] = -np.linalg.solve(H + np.diag(lam * np.diag(H) + 1e-12), g)
-            candidate = make_transform(rotvec_to_matrix(delta[3:]), delta[:3]) @ T
-            r_new, P_new = _residuals(camera, candidate, points_model, targets_ideal, normals_ideal, valid)
-            if cost_of(candidate, r_new, sigma) <= cost:
-                T, r, P, lam = candidate, r_new, P_new, max(lam / 3, 1e-6)
-                break
-            lam *= 8
-        else:
-            break
-        if np.abs(delta).max() < CONVERGED:
-            break
-    return T
 
 
 def refine_pose(model: ObjectModel, camera: CameraModel, pyramid: EdgePyramid, T_camera_model: np.ndarray,
@@ -279,6 +193,7 @@ def refine_pose(model: ObjectModel, camera: CameraModel, pyramid: EdgePyramid, T
     Returns None when the model does not show (too few samples in the image).
     """
     T = np.array(T_camera_model, float)
+    information = None if prior is None else prior.information()
     # Self-occlusion changes little within one refinement: one z-buffer at the start serves every pass.
     if occlusion is None and not model.convex:
         occlusion = self_occlusion_map(model, camera, T)
@@ -301,9 +216,15 @@ def refine_pose(model: ObjectModel, camera: CameraModel, pyramid: EdgePyramid, T
             normals_ideal = ahead / np.linalg.norm(ahead, axis=1, keepdims=True)
         else:
             targets_ideal, normals_ideal = targets, s.normals
-        T = _gauss_newton(camera, T, s.points_model, targets_ideal, normals_ideal, found,
-                          floor_px=0.5 / level.scale, iterations=iterations,
-                          free=IN_PLANE if dof and dof[0] == 4 else slice(None), prior=prior)
+        free = IN_PLANE if dof and dof[0] == 4 else ALL_DOF
+        # The prior's quadratic cost joins the Tukey cost, whose small-residual part is 3 / TUKEY_C^2 times the
+        # sum of squared residuals over sigma squared; its information the edges' in their units (times the
+        # noise sigma squared and EDGE_ERROR_SHARING).
+        T = gauss_newton(camera.fx, camera.fy, camera.cx, camera.cy, T, s.points_model, targets_ideal,
+                         normals_ideal, found, 0.5 / level.scale, iterations, free,
+                         T if prior is None else prior.T_camera_model,
+                         np.zeros((0, 0)) if prior is None else information[np.ix_(free, free)],
+                         3.0 / TUKEY_C ** 2 * EDGE_ERROR_SHARING, EDGE_ERROR_SHARING)
     samples = sample_visible(model, camera, T, step_px, max_samples, occlusion, SEPARATION_PX)
     if len(samples) < 12:
         return None
@@ -352,7 +273,7 @@ def _score(camera, level0: EdgeImage, samples: EdgeSamples, T):
     s = samples.subset(matched)
     r = offset[matched]
     P = s.points_model @ T[:3, :3].T + T[:3, 3]
-    J = _normal_jacobian(camera, P, s.normals)
+    J = normal_jacobian(camera.fx, camera.fy, P, s.normals)
     sigma = max(float(np.sqrt(np.mean(r * r))), 0.05)
     return score, support, false_alarm, float(np.sqrt(np.mean(r * r))), J.T @ J, sigma
 

@@ -1,20 +1,17 @@
-"""Z-buffer rasterisation of triangle meshes in numpy, exact at pixel centres.
+"""Z-buffer rasterisation of triangle meshes, exact at pixel centres.
 
-Triangles are grouped by the size of their pixel bounding box (rounded up to a power of
-two) and each group is tested against a fixed stencil of pixel centres by broadcasting,
-so no triangle is drawn by a Python loop. Coverage comes from the three edge functions
-(barycentric weights >= 0 at the pixel centre); 1/z is affine in the image, so depth is
-exact (perspective-correct) for every covered pixel; ``np.minimum.at`` keeps the nearest
-surface per pixel.
+Each triangle is tested at the pixel centres of its bounding box by its three edge functions
+(barycentric weights >= 0 at the centre), in a compiled loop (numba): a thin diagonal triangle
+(a cylinder's side) covers a small part of its box, and numpy's broadcasting over whole boxes
+spent most of a tracked frame there. 1/z is affine in the image, so depth is exact
+(perspective-correct) for every covered pixel, and the nearest surface keeps the pixel.
 """
 import numpy as np
+from numba import njit
 
 # Triangles reaching in front of this plane are dropped here; rasterize_mesh clips meshes
 # against it first (ar_tracking.render.mesh.clip_near), so only raw callers see drops.
 NEAR_M = 1e-2
-# Candidate pixels per broadcast block, so a frame-filling triangle does not allocate gigabytes.
-_BLOCK = 1 << 21
-_SMALL_STENCIL = 16
 
 
 def rasterize(uv: np.ndarray, z: np.ndarray, faces: np.ndarray, width: int, height: int,
@@ -55,35 +52,19 @@ def rasterize(uv: np.ndarray, z: np.ndarray, faces: np.ndarray, width: int, heig
     if not ok.any():
         return depth, face_index
     x, y, zf, ids, x0, y0, bw, bh, area = (a[ok] for a in (x, y, zf, ids, x0, y0, bw, bh, area))
-    # Edge functions relative to the box origin: l_i(dx, dy) = c_i + a_i dx + b_i dy.
+    # Edge functions relative to the box origin: l_i(dx, dy) = c_i + a_i dx + b_i dy, in float32 (the
+    # coverage test at pixel centres needs no more).
     inv_area = 1.0 / area
-    coeffs = []
-    for i, j in ((1, 2), (2, 0), (0, 1)):
-        xi, yi, xj, yj = x[:, i] - x0, y[:, i] - y0, x[:, j] - x0, y[:, j] - y0
-        coeffs.append(tuple(c.astype(np.float32) for c in
-                            ((xi * yj - xj * yi) * inv_area, (yi - yj) * inv_area, (xj - xi) * inv_area)))
-    # 1/z = sum_i l_i / z_i, affine in the pixel as well.
+    edge = np.empty((9, len(x)), np.float32)
     iz = 1.0 / zf
-    zc, za, zb = (sum(coeffs[k][m].astype(np.float64) * iz[:, k] for k in range(3)) for m in range(3))
-    sx = _pow2_ceil(bw)
-    sy = _pow2_ceil(bh)
-    # Each stencil shape costs a few numpy calls whatever its size: small ones share square
-    # stencils, which test a few needless pixels but halve the calls on a dense CAD model.
-    small = np.maximum(sx, sy) <= _SMALL_STENCIL
-    sx[small] = sy[small] = np.maximum(sx, sy)[small]
-    flat_depth = depth.reshape(-1)
-    flat_face = face_index.reshape(-1)
-    cls = sx * 65536 + sy
-    order = np.argsort(cls, kind='stable')
-    uniq, first = np.unique(cls[order], return_index=True)
-    bounds = list(first) + [order.size]
-    for k, key in enumerate(uniq):
-        group = order[bounds[k]:bounds[k + 1]]
-        w, h = int(key // 65536), int(key % 65536)
-        per_block = max(1, _BLOCK // (w * h))
-        for s in range(0, group.size, per_block):
-            _raster_group(group[s:s + per_block], w, h, coeffs, zc, za, zb, x0, y0, ids + face_offset,
-                          width, height, flat_depth, flat_face)
+    z_affine = np.zeros((3, len(x)))
+    for k, (i, j) in enumerate(((1, 2), (2, 0), (0, 1))):
+        xi, yi, xj, yj = x[:, i] - x0, y[:, i] - y0, x[:, j] - x0, y[:, j] - y0
+        edge[3 * k:3 * k + 3] = ((xi * yj - xj * yi) * inv_area, (yi - yj) * inv_area, (xj - xi) * inv_area)
+        # 1/z = sum_i l_i / z_i, affine in the pixel as well.
+        z_affine += edge[3 * k:3 * k + 3].astype(np.float64) * iz[:, k]
+    _raster_boxes(edge, z_affine, x0.astype(np.int64), y0.astype(np.int64), bw.astype(np.int64),
+                  bh.astype(np.int64), ids + face_offset, depth.reshape(-1), face_index.reshape(-1), width)
     return depth, face_index
 
 
@@ -100,35 +81,22 @@ def pixel_boxes(x: np.ndarray, y: np.ndarray):
             np.floor(np.maximum(np.maximum(y[:, 0], y[:, 1]), y[:, 2])))
 
 
-def _pow2_ceil(n: np.ndarray) -> np.ndarray:
-    return (2 ** np.ceil(np.log2(np.maximum(n, 1)))).astype(np.int64)
-
-
-def _raster_group(g, w, h, coeffs, zc, za, zb, x0, y0, ids, width, height, flat_depth, flat_face):
-    # A covered pixel centre is inside the triangle's box, so the stencil needs no box test,
-    # only the image bound where the box was clipped. Each edge function is split into a
-    # row term and a column term, so a candidate costs one add and one compare per edge.
-    dx = np.arange(w, dtype=np.float32)
-    dy = np.arange(h, dtype=np.float32)
-    inside = None
-    for c, a, b in coeffs:
-        rows = c[g, None] + b[g, None] * dy          # (T, h)
-        cols = a[g, None] * dx                       # (T, w)
-        edge = (rows[:, :, None] + cols[:, None, :]) >= 0
-        inside = edge if inside is None else np.logical_and(inside, edge, out=inside)
-    t_idx, r_idx, c_idx = np.nonzero(inside)
-    t = g[t_idx]
-    ddx = dx[c_idx]
-    ddy = dy[r_idx]
-    px = x0[t] + ddx
-    py = y0[t] + ddy
-    in_image = (px < width) & (py < height)
-    if not in_image.all():
-        t, px, py, ddx, ddy = t[in_image], px[in_image], py[in_image], ddx[in_image], ddy[in_image]
-    if t.size == 0:
-        return
-    d = (1.0 / (zc[t] + za[t] * ddx + zb[t] * ddy)).astype(np.float32)
-    pix = py.astype(np.int64) * width + px.astype(np.int64)
-    np.minimum.at(flat_depth, pix, d)
-    win = flat_depth[pix] == d
-    flat_face[pix[win]] = ids[t[win]]
+@njit(cache=True, nogil=True)
+def _raster_boxes(edge, z_affine, x0, y0, bw, bh, ids, flat_depth, flat_face, width):
+    """Each triangle in turn over the pixel centres of its box: covered where its three edge functions are
+    >= 0; the nearer (or, at equal depth, the later) surface wins the pixel."""
+    for t in range(x0.size):
+        for r in range(bh[t]):
+            dy = np.float32(r)
+            e0 = edge[0, t] + edge[2, t] * dy
+            e1 = edge[3, t] + edge[5, t] * dy
+            e2 = edge[6, t] + edge[8, t] * dy
+            row = (y0[t] + r) * width + x0[t]
+            for c in range(bw[t]):
+                dx = np.float32(c)
+                if e0 + edge[1, t] * dx >= 0 and e1 + edge[4, t] * dx >= 0 and e2 + edge[7, t] * dx >= 0:
+                    d = np.float32(1.0 / (z_affine[0, t] + z_affine[1, t] * np.float64(dx)
+                                          + z_affine[2, t] * np.float64(dy)))
+                    if d <= flat_depth[row + c]:
+                        flat_depth[row + c] = d
+                        flat_face[row + c] = ids[t]
