@@ -8,8 +8,8 @@ import trimesh
 
 from ar_tracking.camera.model import CameraModel
 from ar_tracking.geometry.transforms import make_transform, matrix_from_rpy
-from ar_tracking.markerless.detect import (DetectionError, Detector, PoseRange, _best_per_place, _shifted_responses,
-                                           train)
+from ar_tracking.markerless.detect import (DetectionError, Detector, PoseRange, _best_matches, _best_per_place,
+                                           _best_shifted_mean, _shifted_responses, train)
 from ar_tracking.markerless.model import load_object_model
 from ar_tracking.markerless.refine import edge_pyramid
 from ar_tracking.markerless.scenes import Lighting, SceneObject, box_mesh, render_frame, textured_background
@@ -80,6 +80,37 @@ def test_shifted_responses_equal_direct_indexing(step):
     padded = np.pad(response, ((0, 0), (pad, pad), (pad, pad)))
     direct = padded[keys[:, 0, None], keys[:, 1, None] + ys.reshape(-1), keys[:, 2, None] + xs.reshape(-1)]
     np.testing.assert_array_equal(_shifted_responses(response, keys, pad, ys.shape, step), direct)
+
+
+@pytest.mark.parametrize('radius', [0, 1, 3])
+def test_best_shifted_mean_equals_the_mean_of_each_shifted_gather(radius):
+    rng = np.random.default_rng(radius)
+    width = 17
+    flat = rng.integers(0, 256, 8 * 15 * width).astype(np.uint8)
+    index = rng.integers(3 * width + 3, len(flat) - 3 * width - 3, (4, 5, 12))
+    got = _best_shifted_mean(flat, index, width, radius)
+    side = 2 * radius + 1
+    assert got.shape == (4, 5, side * side)
+    for k in range(side * side):
+        dy, dx = divmod(k, side)
+        direct = flat[index + (dy - radius) * width + dx - radius].astype(float).mean(axis=-1) / 255
+        np.testing.assert_allclose(got[..., k], direct, rtol=1e-6)
+
+
+@pytest.mark.parametrize('seed, k, m', [(0, 1, 1), (1, 4, 2), (2, 3, 5)])
+def test_best_matches_are_each_rows_and_each_columns_best(seed, k, m):
+    rng = np.random.default_rng(seed)
+    # Scores on a coarse grid tie often, as saturated coarse scores do.
+    scores = rng.integers(0, 6, (9, 13)).astype(np.float32) / 5
+    busy = rng.random(13) > 0.3
+    masked = np.where(busy, scores, 0)
+    best, best_score, own, own_score = _best_matches(scores, busy, k, m)
+    np.testing.assert_array_equal(best_score, -np.sort(-masked, axis=1)[:, :k])
+    np.testing.assert_array_equal(np.take_along_axis(masked, best, axis=1), best_score)
+    np.testing.assert_array_equal(own_score, -np.sort(-masked.T, axis=1)[:, :m])
+    np.testing.assert_array_equal(masked[own, np.arange(13)[:, None]], own_score)
+    # Ties go to the first row, as argmax gives them.
+    np.testing.assert_array_equal(own[:, 0], masked.argmax(axis=0))
 
 
 @pytest.mark.parametrize('scores, pixels, per_place, chosen', [
