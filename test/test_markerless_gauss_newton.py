@@ -94,7 +94,8 @@ def test_four_dof_passes_move_only_in_plane_and_in_depth():
     rng = np.random.default_rng(2)
     points, T_true, normals, pixels = _scene(rng)
     start = make_transform(rotvec_to_matrix([0.02, 0.03, 0.04]), [0.004, 0.0, 0.02]) @ T_true
-    T = _refine(points, start, normals, pixels[:, None, :], np.ones((len(points), 1), bool), free=np.array([0, 1, 2, 5]))
+    T = _refine(points, start, normals, pixels[:, None, :], np.ones((len(points), 1), bool),
+                free=np.array([0, 1, 2, 5]))
     step = gn.pose_offset(T[:3, :3], T[:3, 3], start[:3, :3], start[:3, 3])
     assert abs(step[3]) < 1e-12 and abs(step[4]) < 1e-12
     assert abs(step[5]) > 1e-3

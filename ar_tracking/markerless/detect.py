@@ -40,7 +40,7 @@ from numba import njit
 
 from ar_tracking.camera.model import CameraModel
 from ar_tracking.errors import ArTrackingError
-from ar_tracking.geometry.transforms import make_transform, matrix_from_rpy, rotation_angle_deg, rotvec_to_matrix
+from ar_tracking.geometry.transforms import make_transform, matrix_from_rpy, rotvec_to_matrix
 from ar_tracking.markerless.edges import sample_visible, self_occlusion_map
 from ar_tracking.markerless.model import ObjectModel
 from ar_tracking.markerless.refine import EdgeImage, RefineResult, refine_pose
@@ -329,10 +329,18 @@ def _place(pixel) -> tuple:
     return int(pixel[0] // PLACE_RADIUS_PX), int(pixel[1] // PLACE_RADIUS_PX)
 
 
+_COS_10_DEG = np.cos(np.radians(10.0))
+
+
 def _near_any(T: np.ndarray, poses: list, distance_m: float) -> bool:
     """Whether T is within 2 % of the distance and 10 degrees of one of ``poses``."""
-    return any(np.linalg.norm(T[:3, 3] - c[:3, 3]) < 0.02 * distance_m
-               and rotation_angle_deg(T[:3, :3].T @ c[:3, :3]) < 10 for c in poses)
+    if not poses:
+        return False
+    others = np.array(poses)
+    near = np.linalg.norm(others[:, :3, 3] - T[:3, 3], axis=1) < 0.02 * distance_m
+    # The angle of T_R^T R: its trace is the sum of T_R * R, elementwise.
+    cos_angle = 0.5 * (np.einsum('ij,nij->n', T[:3, :3], others[:, :3, :3]) - 1)
+    return bool(np.any(near & (cos_angle > _COS_10_DEG)))
 
 
 def _best_per_place(score: np.ndarray, pixels: np.ndarray, per_place: int) -> np.ndarray:
@@ -405,7 +413,8 @@ def _best_shifted_mean(flat: np.ndarray, index: np.ndarray, width: int, radius: 
     dy, dx = np.divmod(np.arange(side * side), side)
     shifts = (dy - radius) * width + dx - radius
     sums = _shifted_sums(flat, index.reshape(-1, index.shape[-1]), shifts)
-    return sums.reshape(index.shape[:-1] + (side * side,)).astype(np.float32) * np.float32(1.0 / (255 * index.shape[-1]))
+    means = sums.astype(np.float32) * np.float32(1.0 / (255 * index.shape[-1]))
+    return means.reshape(index.shape[:-1] + (side * side,))
 
 
 @njit(cache=True, nogil=True)
@@ -650,7 +659,7 @@ class Detector:
         # Distinct matches can descend onto the same pose: each pose is refined once, which leaves its slot to
         # another.
         descended, poses = [], []
-        for match in sorted((self._descend(pyramid, fine_responses, m) for m in chosen), key=lambda f: -f[0]):
+        for match in sorted(self._descend(pyramid, fine_responses, chosen), key=lambda f: -f[0]):
             T = self._pose(*match[1:5])
             if not _near_any(T, poses, match[4]):
                 descended.append((match, T))
@@ -686,40 +695,53 @@ class Detector:
             responses[('chance', key)] = np.maximum(chance - typical, 0).reshape(-1)
         return responses[('chance', key)]
 
-    def _descend(self, pyramid, responses: dict, match: tuple) -> tuple:
-        """One verified match checked a level finer again, against the trained views around its view (half
+    def _descend(self, pyramid, responses: dict, matches: list) -> list:
+        """Verified matches checked a level finer again, each against the trained views around its view (half
         a view step either way), a sixth of a step either way in roll and distance and nearby positions
         (+-DESCEND_SHIFT_PX): the view step of the coarse search is too coarse a start for refinement.
-        Returns (score, full-resolution pixel, view, roll, distance)."""
-        _, u, view_index, roll, d, roll_step, ratio, fine = match
-        level = max(fine - 1, 0)
-        key = ('descend', level)
-        if key not in responses:
-            responses[key] = _padded_flat(_orientation_responses(_thin_votes(pyramid, level, responses), spread_px=0),
-                                          self._fine_pad)
-        flat, (Hp, Wp) = responses[key]
-        views = self._children[view_index]
-        sixths = np.array([-1.0, 0.0, 1.0]) / 6
-        rolls = np.repeat(roll + roll_step * sixths, 3)
-        dists = np.tile(d * ratio ** sixths, 3)
-        c, sn = np.cos(rolls)[None, :, None], np.sin(rolls)[None, :, None]              # (1, 9, 1)
-        scale = (self.shape.distance_m / dists / 2 ** level)[None, :, None]
-        p, o = self._points[views][:, None], self._orient[views][:, None]               # (C, 1, N, 2), (C, 1, N)
-        centre = (np.asarray(u, float) + 0.5) / 2 ** level - 0.5
-        x = np.rint((p[..., 0] * c - p[..., 1] * sn) * scale + centre[0]).astype(np.int64)
-        y = np.rint((p[..., 0] * sn + p[..., 1] * c) * scale + centre[1]).astype(np.int64)
-        bins = (np.mod(o + rolls[None, :, None], np.pi) / np.pi * N_BINS).astype(np.int64) % N_BINS
-        index = bins * (Hp * Wp) + (y + self._fine_pad) * Wp + x + self._fine_pad                # (C, 9, N)
-        score = _best_shifted_mean(flat, index, Wp, DESCEND_SHIFT_PX)                           # (C, 9, S)
-        k_view, k_variant, k_shift = np.unravel_index(int(score.argmax()), score.shape)
+        Returns (score, full-resolution pixel, view, roll, distance) per match, in their order."""
+        out = [None] * len(matches)
+        fines = np.array([m[7] for m in matches])
         side = 2 * DESCEND_SHIFT_PX + 1
-        shift = np.array([k_shift % side, k_shift // side], float) - DESCEND_SHIFT_PX
-        pixel = (centre + shift + 0.5) * 2 ** level - 0.5
-        # A match centred off the image (an object partly out of view) takes the chance at the border.
-        cx, cy = np.clip(np.rint(centre + shift).astype(int) + self._fine_pad, 0, [Wp - 1, Hp - 1])
-        best = _above_chance(float(score[k_view, k_variant, k_shift]), self._chance(responses, key)[cy * Wp + cx])
-        return (float(best), pixel, int(views[k_view]), float(rolls[k_variant]),
-                float(dists[k_variant]))
+        sixths = np.array([-1.0, 0.0, 1.0]) / 6
+        for fine in np.unique(fines):
+            group = np.nonzero(fines == fine)[0]
+            level = max(int(fine) - 1, 0)
+            key = ('descend', level)
+            if key not in responses:
+                responses[key] = _padded_flat(_orientation_responses(_thin_votes(pyramid, level, responses),
+                                                                     spread_px=0), self._fine_pad)
+            flat, (Hp, Wp) = responses[key]
+            _, u, view_index, roll, d, roll_step, ratio, _ = (np.array(c) for c in zip(*(matches[i] for i in group)))
+            # Matches near the range's edge have fewer neighbouring views: the first stands in for the missing,
+            # after the others, so the best is the same.
+            children = [self._children[v] for v in view_index]
+            width = max(len(c) for c in children)
+            views = np.array([np.r_[c, np.repeat(c[:1], width - len(c))] for c in children])            # (G, C)
+            rolls = np.repeat((roll[:, None] + roll_step[:, None] * sixths), 3, axis=1)                   # (G, 9)
+            dists = np.tile(d[:, None] * ratio[:, None] ** sixths, (1, 3))
+            c, sn = np.cos(rolls)[:, None, :, None], np.sin(rolls)[:, None, :, None]                     # (G, 1, 9, 1)
+            scale = (self.shape.distance_m / dists / 2 ** level)[:, None, :, None]
+            p, o = self._points[views][:, :, None], self._orient[views][:, :, None]     # (G, C, 1, N, 2), (G, C, 1, N)
+            centre = (u + 0.5) / 2 ** level - 0.5                                                         # (G, 2)
+            x = np.rint((p[..., 0] * c - p[..., 1] * sn) * scale + centre[:, 0, None, None, None]).astype(np.int64)
+            y = np.rint((p[..., 0] * sn + p[..., 1] * c) * scale + centre[:, 1, None, None, None]).astype(np.int64)
+            bins = (np.mod(o + rolls[:, None, :, None], np.pi) / np.pi * N_BINS).astype(np.int64) % N_BINS
+            index = bins * (Hp * Wp) + (y + self._fine_pad) * Wp + x + self._fine_pad                    # (G, C, 9, N)
+            score = _best_shifted_mean(flat, index, Wp, DESCEND_SHIFT_PX)                               # (G, C, 9, S)
+            k_view, k_variant, k_shift = np.unravel_index(score.reshape(len(group), -1).argmax(axis=1),
+                                                          score.shape[1:])
+            shift = np.column_stack([k_shift % side, k_shift // side]).astype(float) - DESCEND_SHIFT_PX
+            pixel = (centre + shift + 0.5) * 2 ** level - 0.5
+            # A match centred off the image (an object partly out of view) takes the chance at the border.
+            cxy = np.clip(np.rint(centre + shift).astype(int) + self._fine_pad, 0, [Wp - 1, Hp - 1])
+            rows = np.arange(len(group))
+            best = _above_chance(score[rows, k_view, k_variant, k_shift],
+                                 self._chance(responses, key)[cxy[:, 1] * Wp + cxy[:, 0]])
+            for j, i in enumerate(group):
+                out[i] = (float(best[j]), pixel[j], int(views[j, k_view[j]]), float(rolls[j, k_variant[j]]),
+                          float(dists[j, k_variant[j]]))
+        return out
 
     def _verify(self, level: int, fine_responses: dict, templates: np.ndarray, bases: np.ndarray) -> list:
         """Score coarse matches of one level again one level finer, with a tighter spread, nearby positions
@@ -745,12 +767,11 @@ class Detector:
                                        self._chance(fine_responses, fine)[base + (dy + self._fine_pad) * Wp + dx
                                                                           + self._fine_pad])
             # Finer-level pixel of the match: step * coarse + (step - 1) / 2, moved by the best shift.
-            for i in range(len(t)):
-                cy, cx = divmod(int(base[i]) // step, Wp)
-                u = (np.array([step * cx + dx[i], step * cy + dy[i]], float) + 0.5 * step) * 2 ** fine - 0.5
-                view_index, _, _, roll_step, ratio = self._sparse[level][2][t[i]]
-                out.append((float(best_score[i]), u, int(view_index), float(rolls[t[i], combo[i]]),
-                            float(dists[t[i], combo[i]]), roll_step, ratio, fine))
+            cy, cx = np.divmod(base // step, Wp)
+            pixels = (np.column_stack([step * cx + dx, step * cy + dy]).astype(float) + 0.5 * step) * 2 ** fine - 0.5
+            params = self._sparse[level][2][t]
+            out += [(float(best_score[i]), pixels[i], int(params[i, 0]), float(rolls[t[i], combo[i]]),
+                     float(dists[t[i], combo[i]]), params[i, 3], params[i, 4], fine) for i in range(len(t))]
         return out
 
     def in_range(self, T_camera_model: np.ndarray) -> bool:
@@ -838,7 +859,7 @@ class Detector:
 
 def _ray_rotation(ray: np.ndarray) -> np.ndarray:
     """The rotation turning the optical axis onto the unit ``ray`` about their common normal."""
-    axis = np.cross([0.0, 0.0, 1.0], ray)
+    axis = np.array([-ray[1], ray[0], 0.0])   # z x ray
     angle = np.arctan2(np.linalg.norm(axis), ray[2])
     return rotvec_to_matrix(axis / max(np.linalg.norm(axis), 1e-12) * angle)
 

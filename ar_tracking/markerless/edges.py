@@ -6,7 +6,7 @@ from scipy.spatial import cKDTree
 
 from ar_tracking.camera.model import CameraModel
 from ar_tracking.markerless.model import ObjectModel
-from ar_tracking.render.visibility import OcclusionMap, edge_kinds, facing_camera, plane_offsets, self_occlusion
+from ar_tracking.render.visibility import OcclusionMap, edge_kinds, facing_camera, self_occlusion
 
 # Edge samples closer than this to a segment's end are skipped: at a corner the normal is ambiguous.
 _END_MARGIN = 0.08
@@ -31,8 +31,7 @@ class EdgeSamples:
 
 def front_facing(model: ObjectModel, T_camera_model: np.ndarray) -> np.ndarray:
     """(F,) True where a face's outward side looks at the camera."""
-    return facing_camera(model.face_normals, plane_offsets(model.vertices, model.faces, model.face_normals),
-                         T_camera_model)
+    return facing_camera(model.face_normals, model.face_offsets, T_camera_model)
 
 
 def visible_edges(model: ObjectModel, T_camera_model: np.ndarray) -> np.ndarray:

@@ -92,7 +92,8 @@ def _residuals(fx, fy, cx, cy, R, t, points_model, targets_ideal, normals_ideal,
         r[i] = np.inf
         for m in range(valid.shape[1]):
             if valid[i, m]:
-                d = normals_ideal[i, 0] * (u - targets_ideal[i, m, 0]) + normals_ideal[i, 1] * (v - targets_ideal[i, m, 1])
+                d = (normals_ideal[i, 0] * (u - targets_ideal[i, m, 0])
+                     + normals_ideal[i, 1] * (v - targets_ideal[i, m, 1]))
                 if abs(d) < abs(r[i]):
                     r[i] = d
 

@@ -16,6 +16,7 @@ import numpy as np
 from ar_tracking.errors import ArTrackingError
 from ar_tracking.geometry.transforms import make_transform, rotvec_to_matrix
 from ar_tracking.meshes import LOADERS, UNIT_SCALE, MeshFileError, load_mesh
+from ar_tracking.render.mesh import plane_offsets
 from ar_tracking.render.visibility import edge_table
 
 IMAGE_FORMATS = ('.png', '.jpg', '.jpeg', '.bmp', '.tif', '.tiff', '.pgm')
@@ -44,12 +45,14 @@ class ObjectModel:
     face_normals: np.ndarray = field(default=None)
     # Metres per coordinate unit of the file (unit times scale): what a viewer loading the file needs.
     file_scale_m: float = 1.0
+    face_offsets: np.ndarray = field(init=False)   # (F,) n . p of each face's plane (render.mesh.facing_camera)
 
     def __post_init__(self):
         if self.face_normals is None:
             a, b, c = (self.vertices[self.faces[:, k]] for k in range(3))
             n = np.cross(b - a, c - a)
             self.face_normals = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-18)
+        self.face_offsets = plane_offsets(self.vertices, self.faces, self.face_normals)
         self.size_m = float(np.linalg.norm(np.ptp(self.vertices, axis=0)))
 
     def turned_about_reference(self, T_camera_model: np.ndarray, rotvec_camera) -> np.ndarray:
