@@ -98,19 +98,32 @@ def test_best_shifted_mean_equals_the_mean_of_each_shifted_gather(radius):
 
 
 @pytest.mark.parametrize('seed, k, m', [(0, 1, 1), (1, 4, 2), (2, 3, 5)])
-def test_best_matches_are_each_rows_and_each_columns_best(seed, k, m):
+def test_best_matches_are_each_templates_and_each_positions_best(seed, k, m):
+    from scipy.sparse import csr_matrix
+
     rng = np.random.default_rng(seed)
-    # Scores on a coarse grid tie often, as saturated coarse scores do.
-    scores = rng.integers(0, 6, (9, 13)).astype(np.float32) / 5
-    busy = rng.random(13) > 0.3
-    masked = np.where(busy, scores, 0)
-    best, best_score, own, own_score = _best_matches(scores, busy, k, m)
-    np.testing.assert_array_equal(best_score, -np.sort(-masked, axis=1)[:, :k])
-    np.testing.assert_array_equal(np.take_along_axis(masked, best, axis=1), best_score)
-    np.testing.assert_array_equal(own_score, -np.sort(-masked.T, axis=1)[:, :m])
-    np.testing.assert_array_equal(masked[own, np.arange(13)[:, None]], own_score)
-    # Ties go to the first row, as argmax gives them.
-    np.testing.assert_array_equal(own[:, 0], masked.argmax(axis=0))
+    n_t, n_keys, n_p = 9, 20, 13
+    # Templates of 4-6 points, one (bin, offset) twice in some; coarse response bytes, so scores tie often.
+    rows, cols = [], []
+    for t in range(n_t):
+        points = list(rng.choice(n_keys, rng.integers(4, 7), replace=False))
+        points += points[:1] if t % 3 == 0 else []
+        rows += [t] * len(points)
+        cols += points
+    matrix = csr_matrix((np.ones(len(rows), np.int32), (rows, cols)), shape=(n_t, n_keys))
+    counts = np.bincount(rows, minlength=n_t)
+    shifted = (rng.integers(0, 4, (n_keys, n_p)) * 85).astype(np.uint8)
+    busy = rng.random(n_p) > 0.3
+    scores = (matrix.toarray() @ shifted.astype(np.int64) * (1.0 / (255.0 * counts))[:, None]).astype(np.float32)
+    scores[:, ~busy] = 0
+    best, best_score, own, own_score = _best_matches(matrix.indptr, matrix.indices, matrix.data, counts, shifted,
+                                                     busy, k, m)
+    np.testing.assert_array_equal(best_score, -np.sort(-scores, axis=1)[:, :k])
+    np.testing.assert_array_equal(np.take_along_axis(scores, best, axis=1), best_score)
+    np.testing.assert_array_equal(own_score, -np.sort(-scores.T, axis=1)[:, :m])
+    np.testing.assert_array_equal(scores[own, np.arange(n_p)[:, None]], own_score)
+    # Ties go to the first template, as argmax gives them.
+    np.testing.assert_array_equal(own[:, 0], scores.argmax(axis=0))
 
 
 @pytest.mark.parametrize('scores, pixels, per_place, chosen', [

@@ -366,18 +366,31 @@ def _keep_if_better(values, indices, v, index):
 
 
 @njit(cache=True, nogil=True)
-def _best_matches(scores, busy, k, m):
-    """In one pass over the (templates, positions) ``scores``, positions not ``busy`` scoring 0: the k best
-    positions of every template and the m best templates of every position, as (indices, scores) each,
-    best first (ties: the first)."""
-    n_t, n_p = scores.shape
+def _best_matches(indptr, indices, multiplicity, counts, shifted, busy, k, m):
+    """Every template's score at every position, kept only as the k best positions of every template and
+    the m best templates of every position, as (indices, scores) each, best first (ties: the first).
+
+    A template (row t of a CSR matrix: ``indices`` into the rows of ``shifted``, each its ``multiplicity``
+    times, ``counts[t]`` points in all) scores the mean of its points' response bytes (``shifted`` (K, P),
+    uint8) at each position; positions not ``busy`` score 0. One template's scores at a time, summed in
+    integers from bytes: a float matrix of every template at every position is most of detection's
+    memory traffic.
+    """
+    n_t, n_p = indptr.size - 1, shifted.shape[1]
     best = np.zeros((n_t, k), np.int64)
     best_score = np.full((n_t, k), -np.inf, np.float32)
     own = np.zeros((n_p, m), np.int64)
     own_score = np.full((n_p, m), -np.inf, np.float32)
+    total = np.empty(n_p, np.int32)
     for t in range(n_t):
+        total[:] = 0
+        for j in range(indptr[t], indptr[t + 1]):
+            row, w = shifted[indices[j]], multiplicity[j]
+            for p in range(n_p):
+                total[p] += w * row[p]
+        scale = 1.0 / (255.0 * counts[t])
         for p in range(n_p):
-            v = scores[t, p] if busy[p] else np.float32(0.0)
+            v = np.float32(total[p] * scale) if busy[p] else np.float32(0.0)
             _keep_if_better(best_score[t], best[t], v, p)
             _keep_if_better(own_score[p], own[p], v, t)
     return best, best_score, own, own_score
@@ -392,9 +405,9 @@ def _shifted_responses(response: np.ndarray, keys: np.ndarray, pad: int, grid_sh
     """
     _, H, W = response.shape
     h, w = grid_shape
-    padded = np.zeros((N_BINS, H + 2 * pad + step, W + 2 * pad + step), np.float32)
+    padded = np.zeros((N_BINS, H + 2 * pad + step, W + 2 * pad + step), response.dtype)
     padded[:, pad:pad + H, pad:pad + W] = response
-    out = np.empty((len(keys), h, w), np.float32)
+    out = np.empty((len(keys), h, w), response.dtype)
     for py in range(step):
         for px in range(step):
             group = np.nonzero((keys[:, 1] % step == py) & (keys[:, 2] % step == px))[0]
@@ -530,10 +543,11 @@ class Detector:
 
     @staticmethod
     def _sparse_level(templates):
-        """All templates of a level as one sparse (templates x distinct (bin, dy, dx)) averaging matrix.
+        """All templates of a level as one sparse (templates x distinct (bin, dy, dx)) matrix of how many of
+        a template's points have each (bin, offset), with each template's number of points.
 
-        Scoring every template at every position is then one sparse product with the
-        matrix of response maps shifted by each distinct offset.
+        A template's score at a position is then the mean over its points of the response maps shifted
+        by each distinct offset (``_best_matches``).
         """
         from scipy.sparse import csr_matrix
 
@@ -542,12 +556,12 @@ class Detector:
         keys, inverse = np.unique(triplets, axis=0, return_inverse=True)
         counts = np.array([len(bins) for _, bins, *_ in templates])
         row = np.repeat(np.arange(len(templates)), counts)
-        weights = np.repeat(1.0 / counts, counts).astype(np.float32)
-        matrix = csr_matrix((weights, (row, inverse.reshape(-1))), shape=(len(templates), len(keys)))
         # Duplicate (bin, offset) pairs in one template (rounding) add up, as they should.
+        matrix = csr_matrix((np.ones(len(row), np.int32), (row, inverse.reshape(-1))),
+                            shape=(len(templates), len(keys)))
         keys = keys + [0, pad, pad]
         params = np.array([t[2:] for t in templates], float)
-        return keys, matrix, params, pad
+        return keys, matrix, counts, params, pad
 
     def _build_templates(self):
         """Per pyramid level: (point offsets (T, N, 2) int at that level, bins (T, N), pose parameters)."""
@@ -590,24 +604,24 @@ class Detector:
         """Coarse matches as 6-DoF poses, best first."""
         fine_responses = {}
         found = []   # per level: (finer score, full-resolution pixel, level, template, position at the finer level)
-        for level, (keys, rows, params, pad) in self._sparse.items():
-            response = (_orientation_responses(_orientation_votes(pyramid[level])).astype(np.float32)
-                        * np.float32(1 / 255))
+        for level, (keys, rows, counts, params, pad) in self._sparse.items():
+            response = _orientation_responses(_orientation_votes(pyramid[level]))
             _, H, W = response.shape
             ys, xs = np.mgrid[0:H:self.effort.grid_step_px, 0:W:self.effort.grid_step_px]
             # Only where edges are dense enough for a template to land: most of the image is background.
             radius = int(SEARCH_RADIUS_PX)
-            density = cv2.blur((response.max(axis=0) > 0.9).astype(np.float32), (2 * radius + 1, 2 * radius + 1))
+            density = cv2.blur((response.max(axis=0) > 0.9 * 255).astype(np.float32), (2 * radius + 1, 2 * radius + 1))
             busy = (density[ys, xs] >= MIN_EDGE_DENSITY).reshape(-1)
             if not busy.any():
                 continue
-            scores = rows @ _shifted_responses(response, keys, pad, ys.shape, self.effort.grid_step_px)
+            shifted = _shifted_responses(response, keys, pad, ys.shape, self.effort.grid_step_px)
             xs, ys = xs.reshape(-1), ys.reshape(-1)
-            n_t, n_p = scores.shape
+            n_t, n_p = len(counts), len(xs)
             # Near the object the coarse scores saturate: keep a few positions per template, not just one.
             # Clutter elsewhere can take every template's best positions: each position also keeps its
             # own best templates, so the object is among the matches wherever it is.
-            best, best_score, own, own_score = _best_matches(scores, busy, min(POSITIONS_PER_TEMPLATE, n_p),
+            best, best_score, own, own_score = _best_matches(rows.indptr, rows.indices, rows.data, counts, shifted,
+                                                             busy, min(POSITIONS_PER_TEMPLATE, n_p),
                                                              min(TEMPLATES_PER_POSITION, n_t))
             t, j = np.nonzero(best_score >= self.coarse_min_score)
             position = best[t, j]
@@ -769,7 +783,7 @@ class Detector:
             # Finer-level pixel of the match: step * coarse + (step - 1) / 2, moved by the best shift.
             cy, cx = np.divmod(base // step, Wp)
             pixels = (np.column_stack([step * cx + dx, step * cy + dy]).astype(float) + 0.5 * step) * 2 ** fine - 0.5
-            params = self._sparse[level][2][t]
+            params = self._sparse[level][3][t]
             out += [(float(best_score[i]), pixels[i], int(params[i, 0]), float(rolls[t[i], combo[i]]),
                      float(dists[t[i], combo[i]]), params[i, 3], params[i, 4], fine) for i in range(len(t))]
         return out
