@@ -14,9 +14,10 @@ and the best orientation near each pixel. A template's score at a position is th
 response over its points: the fraction of model edge points that find an agreeing edge,
 insensitive to any monotonic grey-level change. Each distance step runs, for the views of the
 ``view_step_deg`` grid, on the pyramid level that keeps its templates ~7 px in radius, all
-templates of a level in one sparse matrix product. The best coarse matches are scored again
-one level finer on thinned edges (tighter spread, a third of a step either way in roll and
-distance, nearby positions); the best distinct ones once more a level finer still, without
+templates of a level in one compiled pass over the response maps shifted by each distinct
+template offset, which keeps only the best matches (``_best_matches``). The best coarse
+matches are scored again one level finer on thinned edges (tighter spread, a third of a step
+either way in roll and distance, nearby positions); the best distinct ones once more a level finer still, without
 spread, against the trained views around theirs (the coarse view step is too coarse a start
 for the refinement). From the finer check on, a match's score is taken relative to what the
 clutter around it gives any template by chance (``Detector._chance``), so a marker's dense

@@ -3,9 +3,10 @@
 A pass refines a pose from a few hundred edge samples in a dozen iterations of a few dozen small
 steps each; in numpy every step is a call costing more than its arithmetic, and the passes
 were most of a tracked frame. The kernels are plain loops over scalars: numba compiles numpy's
-higher-level functions (linalg, median, where) slowly, tens of seconds on a first use, and
-these compile in a few. Poses are left perturbations [t, w] (translation, rotation about the
-camera origin, camera axes), as in ``refine``.
+higher-level functions (linalg, median, where) slowly (with them the first refinement took 39 s to
+compile on this machine, without them 20 s), and the set-up compiles them once
+(``ar_tracking.compile_kernels``). Poses are left perturbations [t, w] (translation, rotation
+about the camera origin, camera axes), as in ``refine``.
 """
 import numpy as np
 from numba import njit
