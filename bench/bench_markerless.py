@@ -144,7 +144,8 @@ def main():
               f'{false_detections(detector, trials)}/{trials} frames without the object give a pose')
         thorough_s, thorough_found, _, _ = detection_trials(
             subject, Detector(subject, CAMERA, shape, effort='thorough'), background, trials)
-        print(f'  effort thorough (as in the demo): median {thorough_s:.3f} s CPU, {thorough_found}/{len(scenes)} found')
+        print(f'  effort thorough (twice the matches at every stage): median {thorough_s:.3f} s CPU, '
+              f'{thorough_found}/{len(scenes)} found')
 
     # Baseline (on the last subject, the box): matchTemplate of each trained view's edge template on the Canny
     # image at 10-degree roll steps and 6 scales over 0.8-2.5 m, i.e. the same pose range searched exhaustively.
