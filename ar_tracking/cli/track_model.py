@@ -10,8 +10,8 @@ from ar_tracking.errors import ArTrackingError
 
 
 def add_arguments(parser) -> None:
-    from ar_tracking.markerless.detect import DETECT_MAX_FALSE_ALARM
-    from ar_tracking.markerless.tracker import MAX_FALSE_ALARM, TURN_CHECK_EVERY_N_FRAMES
+    from ar_tracking.markerless.detect import DETECT_MAX_FALSE_ALARM, DETECT_MIN_SCORE
+    from ar_tracking.markerless.tracker import MAX_FALSE_ALARM, MIN_SCORE, TURN_CHECK_EVERY_N_FRAMES
 
     parser.add_argument('--model', action='append', required=True, metavar='FILE',
                         help='model file (STL, OBJ, PLY, OFF, DXF, .cao, or an image = planar template); repeatable')
@@ -27,9 +27,10 @@ def add_arguments(parser) -> None:
     parser.add_argument('--init-pose', default='auto', metavar='FILE|auto',
                         help='4x4 row-major T_camera_model for the first frame (one per --model, 16 numbers each), '
                              'or auto: detection over the pose range')
-    parser.add_argument('--min-score', type=float, default=0.5, help='score under which an object is re-detected')
-    parser.add_argument('--detect-min-score', type=float, default=0.75,
-                        help='score a detection must reach to be believed (no prior backs it)')
+    parser.add_argument('--min-score', type=float, default=MIN_SCORE,
+                        help='score under which an object is re-detected (default %(default)g)')
+    parser.add_argument('--detect-min-score', type=float, default=DETECT_MIN_SCORE,
+                        help='score a detection must reach to be believed (no prior backs it; default %(default)g)')
     parser.add_argument('--max-false-alarm', type=float, default=MAX_FALSE_ALARM,
                         help='largest chance probability of a tracked pose\'s edge matches (default %(default)g)')
     parser.add_argument('--detect-max-false-alarm', type=float, default=DETECT_MAX_FALSE_ALARM,

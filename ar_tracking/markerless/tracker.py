@@ -9,6 +9,9 @@ from ar_tracking.markerless.detect import Detector
 from ar_tracking.markerless.model import ModelError, ObjectModel
 from ar_tracking.markerless.refine import EdgePyramid, PosePrior, covariance_at_point, edge_pyramid, refine_pose
 
+# The score (fraction of the model's edge samples matched) a tracked pose must keep; under it the object is
+# detected again.
+MIN_SCORE = 0.5
 # The false-alarm probability a tracked pose may have at most: the prior backs it, and on a small object
 # seen from afar (the tool at 1.5 m, a few dozen edge samples) a true pose reaches 1e-5..1e-6 now and then.
 MAX_FALSE_ALARM = 1e-3
@@ -85,7 +88,7 @@ class ObjectTracker:
     """
 
     def __init__(self, model: ObjectModel, camera: CameraModel, detector: Detector | None = None,
-                 min_score: float = 0.5, search_range_px: int = 6, detect_every_n_frames: int = 1,
+                 min_score: float = MIN_SCORE, search_range_px: int = 6, detect_every_n_frames: int = 1,
                  confirm_frames: int = 1, detect_budget: int | None = None, motion_sigma_m: float = MOTION_SIGMA_M,
                  motion_sigma_deg: float = MOTION_SIGMA_DEG, acceleration_sigma_m: float = ACCELERATION_SIGMA_M,
                  acceleration_sigma_deg: float = ACCELERATION_SIGMA_DEG, max_false_alarm: float = MAX_FALSE_ALARM,

@@ -20,11 +20,11 @@ from std_msgs.msg import Float64
 from visualization_msgs.msg import MarkerArray
 
 from ar_tracking.errors import ArTrackingError
-from ar_tracking.markerless.detect import DETECT_MAX_FALSE_ALARM, Detector, PoseRange, train
+from ar_tracking.markerless.detect import DETECT_MAX_FALSE_ALARM, DETECT_MIN_SCORE, Detector, PoseRange, train
 from ar_tracking.markerless.model import ModelError, load_model
 from ar_tracking.markerless.tracker import (ACCELERATION_SIGMA_DEG, ACCELERATION_SIGMA_M, MAX_FALSE_ALARM,
-                                            MOTION_SIGMA_DEG, MOTION_SIGMA_M, TURN_CHECK_EVERY_N_FRAMES, MultiTracker,
-                                            ObjectTracker, distance_from_camera_m, measure_pair)
+                                            MIN_SCORE, MOTION_SIGMA_DEG, MOTION_SIGMA_M, TURN_CHECK_EVERY_N_FRAMES,
+                                            MultiTracker, ObjectTracker, distance_from_camera_m, measure_pair)
 from ar_tracking.nodes.common import DiagnosedNode, declare, run_node
 from ar_tracking.nodes.image_input import ImageInput
 from ar_tracking.sync.stamp_sync import StampSynchronizer
@@ -51,10 +51,10 @@ class MarkerlessTrackerNode(DiagnosedNode):
                         read_only=True)
         width = declare(self, 'template_width_m', 0.0, 'Physical width of a planar template image, m',
                         low=0.0, high=100.0, read_only=True)
-        self.min_score = declare(self, 'min_score', 0.5, 'Score under which an object is re-detected', low=0.0,
-                                 high=1.0, read_only=True)
-        self.detect_min_score = declare(self, 'detect_min_score', 0.75, 'Score a detection must reach to be '
-                                        'believed (stricter than min_score: no prior backs it)', low=0.0,
+        self.min_score = declare(self, 'min_score', MIN_SCORE, 'Score under which an object is re-detected',
+                                 low=0.0, high=1.0, read_only=True)
+        self.detect_min_score = declare(self, 'detect_min_score', DETECT_MIN_SCORE, 'Score a detection must reach '
+                                        'to be believed (stricter than min_score: no prior backs it)', low=0.0,
                                         high=1.0, read_only=True)
         self.max_false_alarm = declare(self, 'max_false_alarm', MAX_FALSE_ALARM, 'Largest probability that the '
                                        'clutter around a tracked pose matches as many of its edge samples by chance '
