@@ -61,7 +61,7 @@ def test_planar_template_tracks_under_a_lighting_change(tmp_path):
     tracker = ObjectTracker(model, camera)
     background = textured_background(camera)
     rng = np.random.default_rng(1)
-    errors = []
+    errors, scores = [], []
     for k in range(10):
         T = make_transform(matrix_from_rpy(0.3 + 0.01 * k, -0.2, 0.1), [0.01 * k, 0.0, 1.0])
         frame = render_template(camera, image, 0.4, T, background, Lighting(gain=0.8, gamma=1.3), rng=rng)
@@ -70,6 +70,9 @@ def test_planar_template_tracks_under_a_lighting_change(tmp_path):
         state = tracker.update(edge_pyramid(frame))
         assert state.state == 'tracking' and state.score > 0.8
         errors.append(np.linalg.norm(state.T_camera_model[:3, 3] - T[:3, 3]))
+        scores.append(state.score)
+    print(f'planar template at 1 m: median position error {np.median(errors) * 1000:.2f} mm, '
+          f'median score {np.median(scores):.3f}')
     assert np.median(errors) < 0.001, errors
 
 

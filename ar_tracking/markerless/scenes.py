@@ -2,8 +2,9 @@
 
 Built on the simulator's z-buffer (``ar_tracking.render.raster``) and its ideal canvas
 (``ar_tracking.render.canvas``, which applies the camera's distortion). Every face is
-Lambert-shaded; the frame is rendered ``supersample`` times larger and box-filtered down,
-so edges have true sub-pixel positions. A lighting change is a gain and a gamma (a
+Lambert-shaded; the frame is rendered on a canvas ``supersample`` times finer and averaged
+over each camera pixel's area (``Canvas.integrate``, as the simulator's renders), so edges
+have true sub-pixel positions. A lighting change is a gain and a gamma (a
 non-linear change of grey levels); an occluder is a textured quad in front.
 """
 from dataclasses import dataclass, field
@@ -57,13 +58,8 @@ def render_frame(camera: CameraModel, objects: list, background: np.ndarray, lig
                  noise_sigma: float = 2.0, rng: np.random.Generator | None = None, supersample: int = 3,
                  return_masks: bool = False):
     """Render a uint8 grey camera image; with ``return_masks``, also each object's visible-pixel mask."""
-    canvas = canvas_for(camera)
-    s = supersample
-    K = canvas.K.copy()
-    K[:2] *= s
-    K[0, 2] = s * (canvas.K[0, 2] + 0.5) - 0.5
-    K[1, 2] = s * (canvas.K[1, 2] + 0.5) - 0.5
-    width, height = canvas.width * s, canvas.height * s
+    canvas = canvas_for(camera, supersample)
+    K, width, height = canvas.K, canvas.width, canvas.height
     depth = face_index = None
     shade = []
     light = np.asarray(lighting.direction_camera, float)
@@ -88,11 +84,8 @@ def render_frame(camera: CameraModel, objects: list, background: np.ndarray, lig
         if obj.texture is not None:
             tex = cv2.resize(obj.texture, (width, height), interpolation=cv2.INTER_NEAREST)
             image = np.where(pixel_owner == k, tex, image)
-    image = cv2.resize(image, (canvas.width, canvas.height), interpolation=cv2.INTER_AREA)
-    coverage = cv2.resize((face_index >= 0).astype(np.float32), (canvas.width, canvas.height),
-                          interpolation=cv2.INTER_AREA)
-    image = canvas.to_camera(image)
-    coverage = canvas.to_camera(coverage)
+    image = canvas.integrate(image)
+    coverage = canvas.integrate((face_index >= 0).astype(np.float32))
     image = image + (1 - coverage) * background
     image = 255.0 * lighting.gain * np.clip(image / 255.0, 0, 1) ** lighting.gamma
     rng = rng or np.random.default_rng(0)
@@ -103,9 +96,7 @@ def render_frame(camera: CameraModel, objects: list, background: np.ndarray, lig
         return frame
     masks = []
     for k in range(len(objects)):
-        m = cv2.resize((pixel_owner == k).astype(np.float32), (canvas.width, canvas.height),
-                       interpolation=cv2.INTER_AREA)
-        masks.append(canvas.to_camera(m) > 0.5)
+        masks.append(canvas.integrate((pixel_owner == k).astype(np.float32)) > 0.5)
     return frame, masks
 
 
