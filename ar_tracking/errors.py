@@ -15,5 +15,7 @@ def read_yaml(path, error: type = ArTrackingError, what: str = 'file'):
         return yaml.safe_load(path.read_text())
     except OSError as exc:
         raise error(f'{path}: cannot read {what} ({exc.strerror})') from None
+    except UnicodeDecodeError:
+        raise error(f'{path}: cannot read {what} (not a text file, so not YAML)') from None
     except yaml.YAMLError as exc:
         raise error(f'{path}: not valid YAML ({exc})'.replace('\n', ' ')) from None

@@ -45,9 +45,13 @@ def test_custom_dictionary_detects_its_ids():
     ('marker_size_bits: 3\nmarkers: {}', 'non-empty'),
     ('marker_size_bits: 3\nmarkers: {-1: ["100", "000", "000"]}', 'non-negative'),
     ('markers: [', 'not valid YAML'),
+    (b'\x89PNG\r\n\x1a\n\xff\xfe', 'd.yaml: cannot read dictionary \\(not a text file'),
 ])
 def test_bad_custom_dictionaries(tmp_path, text, message):
     path = tmp_path / 'd.yaml'
-    path.write_text(text)
+    if isinstance(text, bytes):
+        path.write_bytes(text)
+    else:
+        path.write_text(text)
     with pytest.raises(MarkerConfigError, match=message):
         load_custom_dictionary(path)

@@ -84,3 +84,23 @@ def test_the_two_modes_agree_on_every_edge_sample():
     sparse = self_occlusion(np.asarray(mesh.vertices), mesh.faces[front], CAMERA, uv).shows(uv, points[:, 2])
     assert 0 < np.count_nonzero(whole) < len(whole)
     assert np.array_equal(whole, sparse)
+
+
+@pytest.mark.parametrize('at_points', [False, True], ids=['whole box', 'at the points'])
+@pytest.mark.parametrize('offset', [
+    (-5.0, 0.0, 0.0),          # far left: beyond the box cut to twice the image
+    (2.5, 0.0, 0.0),           # far right
+    (0.0, -2.0, 0.0),          # far above
+    (0.0, 2.0, 0.0),           # far below
+    (2.5, 2.0, 0.0),           # beyond a corner
+    (1.0, 0.0, 0.0),           # just right of the image, inside the cut box
+    (0.0, 0.0, -3.0),          # behind the camera
+    (np.nan, 0.0, 0.0),        # a non-finite pose
+], ids=['left', 'right', 'above', 'below', 'corner', 'just right', 'behind', 'nan'])
+def test_a_mesh_out_of_view_hides_nothing_in_the_image(offset, at_points):
+    """Every pixel of the image shows, even behind where the plate would be: no part of the mesh lies there."""
+    mesh = _plate_and_cubes()
+    u, v = np.meshgrid(np.arange(0, CAMERA.width, 4.0), np.arange(0, CAMERA.height, 4.0))
+    uv = np.stack([u.ravel(), v.ravel()], axis=1)
+    occlusion = self_occlusion(np.asarray(mesh.vertices) + offset, mesh.faces, CAMERA, uv if at_points else None)
+    assert occlusion.shows(uv, np.full(len(uv), 10.0)).all()

@@ -137,6 +137,13 @@ def test_bad_input_is_one_error_naming_the_key(tmp_path, what, mutate, key, word
     assert f'bad.yaml: {key}' in message and words in message, message
 
 
+def test_a_binary_file_is_no_scenario(tmp_path):
+    path = tmp_path / 'tool.stl'
+    path.write_bytes(b'solid \xff\xfe\x00binary')
+    with pytest.raises(ScenarioError, match=r'tool.stl: cannot read scenario \(not a text file'):
+        Scenario.from_yaml(path)
+
+
 def test_pixel_samples_integrate_the_image_and_keep_the_truth_at_pixel_centres():
     """pixel_samples 3 (each pixel averages 3 x 3 points of its area) against the default 1:
     the same scene at pixel centres (owner and depth defined alike on >= 99 % of pixels: they

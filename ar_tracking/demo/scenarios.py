@@ -16,7 +16,7 @@ import yaml
 
 from ar_tracking.demo import report
 from ar_tracking.demo.run import graph_with_parameters, run_graph_over_bag
-from ar_tracking.errors import ArTrackingError
+from ar_tracking.errors import ArTrackingError, read_yaml
 from ar_tracking.evaluation.trajectory import write_tum
 from ar_tracking.launch.graph import load_graph
 from ar_tracking.sim.bag_output import write_bag
@@ -65,10 +65,7 @@ class ScenariosConfig:
 
 def load_config(path) -> ScenariosConfig:
     path = Path(path)
-    try:
-        document = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ScenariosConfigError(f'{path}: not YAML: {exc}'.replace('\n', ' ')) from None
+    document = read_yaml(path, ScenariosConfigError, 'scenarios file')
     if not isinstance(document, dict):
         raise ScenariosConfigError(f'{path}: expected a mapping with keys {", ".join(CONFIG_KEYS)}')
     for key in CONFIG_KEYS:

@@ -17,8 +17,8 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import yaml
 
+from ar_tracking.errors import read_yaml
 from ar_tracking.markers import MarkerConfigError
 
 # AprilTag 3 family of each OpenCV AprilTag dictionary.
@@ -82,12 +82,7 @@ def get_dictionary(name: str) -> MarkerDictionary:
 def load_custom_dictionary(path) -> MarkerDictionary:
     """Read a custom binary dictionary (see the module docstring)."""
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise MarkerConfigError(f'{path}: cannot read dictionary ({exc.strerror})') from exc
-    except yaml.YAMLError as exc:
-        raise MarkerConfigError(f'{path}: not valid YAML ({exc})') from exc
+    data = read_yaml(path, MarkerConfigError, 'dictionary')
     if not isinstance(data, dict) or not isinstance(data.get('markers'), dict) or not data['markers']:
         raise MarkerConfigError(f'{path}: expected a mapping with marker_size_bits and a non-empty "markers" mapping')
     bits = data.get('marker_size_bits')

@@ -25,8 +25,8 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import yaml
 
+from ar_tracking.errors import read_yaml
 from ar_tracking.geometry.transforms import make_transform, matrix_from_rpy, transform_points
 from ar_tracking.markers import MarkerConfigError
 from ar_tracking.markers.dictionaries import MarkerDictionary
@@ -165,12 +165,7 @@ class TargetsConfig:
 
 def load_targets_yaml(path, dictionary: MarkerDictionary) -> TargetsConfig:
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text()) or {}
-    except OSError as exc:
-        raise MarkerConfigError(f'{path}: cannot read marker map ({exc.strerror})') from exc
-    except yaml.YAMLError as exc:
-        raise MarkerConfigError(f'{path}: not valid YAML ({exc})') from exc
+    data = read_yaml(path, MarkerConfigError, 'marker map') or {}
     if not isinstance(data, dict):
         raise MarkerConfigError(f'{path}: expected a mapping with maps, pairs and tools')
     config = TargetsConfig()

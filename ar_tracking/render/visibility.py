@@ -96,6 +96,9 @@ def self_occlusion(points_camera: np.ndarray, faces: np.ndarray, camera: CameraM
     Pass a closed mesh's front faces only: its back faces never show. Triangles crossing the
     near plane are clipped, so a mesh reaching behind the camera keeps its visible part.
     """
+    # A non-finite pose puts the mesh nowhere.
+    if not np.all(np.isfinite(points_camera)):
+        return _hiding_nothing()
     if np.any(points_camera[:, 2] <= NEAR_M * 1.001):
         points_camera, faces, _ = clip_near(points_camera, faces)
     uv = camera.project_ideal(points_camera)
@@ -106,10 +109,10 @@ def self_occlusion(points_camera: np.ndarray, faces: np.ndarray, camera: CameraM
         at = uv[z > NEAR_M]
     else:
         at = at_ideal[np.all((at_ideal >= -bound) & (at_ideal <= 2 * bound), axis=1)]
-    if len(at) == 0:
-        return OcclusionMap(np.full((1, 1), np.inf, np.float32), np.zeros(2))
-    lo = np.floor(np.maximum(at.min(axis=0), -bound)) - 2
-    hi = np.ceil(np.minimum(at.max(axis=0), 2 * bound)) + 2
+    crop = _crop(at, bound)
+    if crop is None:
+        return _hiding_nothing()
+    lo, hi = crop
     w, h = (hi - lo + 1).astype(int)
     uv = uv - lo
     covered = None
@@ -127,6 +130,22 @@ def self_occlusion(points_camera: np.ndarray, faces: np.ndarray, camera: CameraM
         covered = hits[y1 + 1, x1 + 1] - hits[y0, x1 + 1] - hits[y1 + 1, x0] + hits[y0, x0] > 0
     depth, _ = rasterize(uv, z, faces, int(w), int(h), face_mask=covered)
     return OcclusionMap(cv2.dilate(depth, _NEIGHBOURHOOD), lo)
+
+
+def _crop(at: np.ndarray, bound: np.ndarray) -> tuple | None:
+    """The (lo, hi) ideal pixel corners of the box around ideal pixels ``at`` cut to ``-bound .. 2 bound``,
+    with a margin of 2 px, or None when it holds none of them: the mesh then hides nothing there."""
+    if len(at) == 0:
+        return None
+    low, high = at.min(axis=0), at.max(axis=0)
+    if np.any(low > 2 * bound) or np.any(high < -bound):
+        return None
+    return np.floor(np.maximum(low, -bound)) - 2, np.ceil(np.minimum(high, 2 * bound)) + 2
+
+
+def _hiding_nothing() -> OcclusionMap:
+    """The map of a mesh with no pixel to render: every point shows."""
+    return OcclusionMap(np.full((1, 1), np.inf, np.float32), np.zeros(2))
 
 
 def _pixel(uv_ideal: np.ndarray, origin: np.ndarray) -> np.ndarray:

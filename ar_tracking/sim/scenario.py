@@ -18,7 +18,7 @@ import numpy as np
 import yaml
 
 from ar_tracking.camera.model import CameraModel, CameraModelError, load_camera_yaml
-from ar_tracking.errors import ArTrackingError
+from ar_tracking.errors import ArTrackingError, read_yaml
 from ar_tracking.geometry.transforms import invert_transform, make_transform, matrix_from_rpy, transform_points
 from ar_tracking.meshes import Mesh, load_mesh, mesh_from_arrays
 from ar_tracking.render.textures import (PlanarTexture, charuco_board, charuco_texture, chessboard_corners_target,
@@ -276,6 +276,8 @@ class Scenario:
             text = path.read_text()
         except OSError as exc:
             raise ScenarioError(f'{path}: cannot read scenario ({exc.strerror})') from exc
+        except UnicodeDecodeError:
+            raise ScenarioError(f'{path}: cannot read scenario (not a text file, so not YAML)') from None
         return cls.from_text(text, base_dir=path.parent, source=str(path))
 
     @classmethod
@@ -548,9 +550,9 @@ def _map_markers(s: _Section, base: Path) -> list:
     if s.has('map_file'):
         path = base / s.text('map_file')
         try:
-            data = yaml.safe_load(path.read_text())
-        except (OSError, yaml.YAMLError) as exc:
-            s.fail('map_file', f'cannot read marker map {path} ({exc})')
+            data = read_yaml(path, what='marker map')
+        except ArTrackingError as exc:
+            s.fail('map_file', str(exc))
         return _Section(data, s.key('map_file'), str(path)).sections('markers')
     if s.has('grid'):
         g = s.section('grid')
