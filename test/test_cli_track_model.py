@@ -29,6 +29,7 @@ def scene(tmp_path):
     init = truth[0].copy()
     init[:3, 3] += [0.004, -0.003, 0.01]
     (tmp_path / 'init.txt').write_text(' '.join(f'{v:.9f}' for v in init.reshape(-1)))
+    (tmp_path / 'init_nan.txt').write_text('1 0 0 nan  0 1 0 0  0 0 1 1  0 0 0 1')
     return tmp_path, truth
 
 
@@ -49,16 +50,58 @@ def test_json_with_init_pose(scene, capsys):
 
 
 @pytest.mark.parametrize('extra, message', [
-    (['--units', 'furlong'], 'unit of the model is not given'),
+    (['--units', 'furlong'], "box.stl: unknown unit 'furlong'"),
+    (['--units', ''], 'box.stl: the unit of the model is not given'),
+    (['--distance-m', '2.5', '0.8'], 'distance_m [2.5, 0.8] must be two finite numbers, low <= high'),
+    (['--roll-deg', '30', '-30'], 'roll_deg [30.0, -30.0] must be two finite numbers, low <= high'),
+    (['--images', '{folder}/nothing*.png'], 'matches no file'),
+    (['--cache-dir', '/proc/no-such-folder'], '/proc/no-such-folder: cannot make the cache folder of trained views'),
     (['--init-pose', '/nonexistent/init.txt'], 'cannot read the initial pose'),
+    (['--init-pose', '{folder}/init_nan.txt'], 'init_nan.txt: the initial pose must be finite numbers'),
+    (['--camera', '{folder}/frame0.png'], 'frame0.png: cannot read camera calibration (not a text file'),
 ])
 def test_bad_input_exits_with_one_line(scene, capsys, extra, message):
     folder, _ = scene
     args = ['track-model', '--model', str(folder / 'box.stl'), '--units', 'mm', '--camera', str(folder / 'cam.yaml'),
-            '--images', str(folder / 'frame*.png')] + extra
+            '--images', str(folder / 'frame*.png')] + [e.format(folder=folder) for e in extra]
     assert main(args) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert message in err[-1]
+
+
+@pytest.mark.parametrize('extra, message', [
+    (['--min-score', '2'], 'argument --min-score: 2 is not in [0, 1]'),
+    (['--detect-min-score', '-0.1'], 'argument --detect-min-score: -0.1 is not in [0, 1]'),
+    (['--max-false-alarm', '-1'], 'argument --max-false-alarm: -1 is not in (0, 1]'),
+    (['--detect-max-false-alarm', '0'], 'argument --detect-max-false-alarm: 0 is not in (0, 1]'),
+    (['--scale', '-1'], 'argument --scale: -1 is not in (0, 1e+06]'),
+    (['--turn-check-every-n-frames', '-1'], 'argument --turn-check-every-n-frames: -1 is negative'),
+])
+def test_an_option_out_of_its_range_is_refused_by_name(scene, capsys, extra, message):
+    folder, _ = scene
+    with pytest.raises(SystemExit) as info:
+        main(['track-model', '--model', str(folder / 'box.stl'), '--units', 'mm', '--camera', str(folder / 'cam.yaml'),
+              '--images', str(folder / 'frame*.png')] + extra)
+    assert info.value.code == 2
+    assert message in capsys.readouterr().err.strip().splitlines()[-1]
+
+
+@pytest.mark.parametrize('x, y', [(2.5, 0.0), (-5.0, 0.0), (0.0, 3.0)], ids=['right', 'left', 'below'])
+def test_an_init_pose_far_out_of_the_image_is_not_tracked(scene, capsys, x, y):
+    """A non-convex model (its self-occlusion rendered) left of, right of or below the image, at 1 m:
+    nothing of it is seen, so the frame reports it not tracked."""
+    folder, _ = scene
+    cube = trimesh.Trimesh(*box_mesh([50, 50, 50])).apply_translation([0, 0, 100])
+    trimesh.util.concatenate([trimesh.Trimesh(*box_mesh([200, 150, 100])), cube]).export(folder / 'two_boxes.stl')
+    (folder / 'far.txt').write_text(f'1 0 0 {x}  0 1 0 {y}  0 0 1 1  0 0 0 1')
+    assert main(['track-model', '--model', str(folder / 'two_boxes.stl'), '--units', 'mm', '--camera',
+                 str(folder / 'cam.yaml'), '--images', str(folder / 'frame0.png'), '--init-pose',
+                 str(folder / 'far.txt'), '--json']) == 0
+    out, err = capsys.readouterr()
+    (frame,) = json.loads(out)['frames']
+    (obj,) = frame['objects']
+    assert obj['state'] != 'tracking' and obj['T_camera_model'] is None and obj['score'] == 0
+    assert 'Traceback' not in err
 
 
 def test_bag_input_gives_the_same_poses(scene, tmp_path, capsys):

@@ -46,7 +46,13 @@ def test_detects_within_a_narrow_range_under_a_lighting_change(box, tmp_path, ef
 
 @pytest.mark.parametrize('pose_range, message', [
     (PoseRange(distance_m=(0.2, 0.6)), 'larger than the'),
-    (PoseRange(distance_m=(2.0, 1.0)), 'positive and ordered'),
+    (PoseRange(distance_m=(2.0, 1.0)), r'distance_m \[2.0, 1.0\] must be two finite numbers, low <= high'),
+    (PoseRange(distance_m=(-1.0, 1.0)), 'distance_m .* must be positive'),
+    (PoseRange(longitude_deg=(30.0, -30.0)), 'longitude_deg .* low <= high'),
+    (PoseRange(roll_deg=(0.0,)), 'roll_deg .* two finite numbers'),
+    (PoseRange(latitude_deg=(-100.0, 0.0)), 'latitude_deg .* within -90..90'),
+    (PoseRange(reference_rpy_deg=(0.0, float('nan'), 0.0)), 'reference_rpy_deg .* three numbers'),
+    (PoseRange(view_step_deg=0.0), 'view_step_deg 0.0 must be positive'),
 ])
 def test_ranges_that_cannot_work(box, pose_range, message):
     with pytest.raises(DetectionError, match=message) as info:

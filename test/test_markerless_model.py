@@ -1,10 +1,15 @@
-"""Model loading: reference point at the centre of gravity, and one clear error per bad input."""
+"""Model loading: reference point at the centre of gravity, a template's frame, one clear error per bad input."""
+from pathlib import Path
+
 import cv2
 import numpy as np
 import pytest
 import trimesh
 
+from ar_tracking.geometry.transforms import invert_transform, rotation_angle_deg
 from ar_tracking.markerless.model import ModelError, load_model, load_object_model, load_planar_template
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture
@@ -42,6 +47,8 @@ def test_reference_point_defaults_to_centre_of_gravity(tmp_path):
     ('open.stl', {'units': 'm'}, 'not a closed solid'),
     ('nonmanifold.stl', {'units': 'm'}, 'not a closed solid'),
     ('bar.stl', {'units': None}, 'unit of the model is not given'),
+    ('bar.stl', {'units': ''}, 'unit of the model is not given'),
+    ('bar.stl', {'units': 'furlong'}, "unknown unit 'furlong'"),
     ('bar.stl', {'units': 'mm'}, 'wrong unit'),
     ('model.xyz', {'units': 'm'}, 'unknown model format'),
     ('missing.stl', {'units': 'm'}, 'not found'),
@@ -121,3 +128,80 @@ def test_edges_hidden_behind_another_part_are_not_sampled(tmp_path):
     # every 3 px but near the corners.
     front = (x > 0.17) & (np.abs(z - 0.125) < 1e-6)
     assert np.count_nonzero(front) >= 0.8 * 4 * 0.05 * 600 / 1.125 / 3.0, np.count_nonzero(front)
+
+
+def _marked_poster(path):
+    """A printed pattern with a mark in its top-left corner, so that a half turn is no symmetry of it."""
+    rng = np.random.default_rng(0)
+    image = np.full((300, 400), 220, np.uint8)
+    for _ in range(12):
+        x, y = (int(v) for v in rng.integers(20, 380, 2))
+        cv2.circle(image, (x, min(y, 280)), int(rng.integers(10, 40)), int(rng.integers(0, 120)), -1)
+    cv2.rectangle(image, (30, 30), (369, 269), 30, 6)
+    cv2.rectangle(image, (45, 45), (95, 95), 0, -1)
+    cv2.imwrite(str(path), image)
+
+
+def _template_scenario(folder, camera_file, lighting):
+    from ar_tracking.sim import Scenario
+    return Scenario.from_text(f"""
+name: template_frame
+duration_s: 1
+camera:
+  info: {REPO / 'bags/cameras' / camera_file}
+  rate_hz: 10
+  lighting: {lighting}
+  pose: {{position: [0.03, -0.02, 1.0], look_at: [0, 0, 0], up: [0, 1, 0]}}
+objects:
+  - {{name: poster, type: template, image: poster.png, width_m: 0.4, pose: {{rpy_deg: [12, -8, 5]}}}}
+""", base_dir=folder, source='template_frame.yaml')
+
+
+@pytest.fixture(scope='module')
+def simulated_poster(tmp_path_factory):
+    """The poster as the simulator's ``type: template`` and T_camera_model by its truth."""
+    folder = tmp_path_factory.mktemp('template')
+    _marked_poster(folder / 'poster.png')
+    scenario = _template_scenario(folder, 'sim_640x480.yaml', '{ambient: 0.9, diffuse: 0.1, background: 0.45}')
+    truth = scenario.truth(0)
+    return folder, scenario, invert_transform(truth['camera']) @ truth['poster']
+
+
+def test_a_templates_frame_is_the_simulators(simulated_poster):
+    """Corners (TL, TR, BR, BL as printed) and normal (out of the printed face) as the simulator's template."""
+    from ar_tracking.render.textures import image_texture
+    folder, _, _ = simulated_poster
+    model = load_planar_template(folder / 'poster.png', width_m=0.4)
+    texture = image_texture(cv2.imread(str(folder / 'poster.png')), 0.4)
+    assert np.allclose(model.vertices, texture.corners_target())
+    assert np.allclose(model.face_normals, texture.normal())
+
+
+def test_a_template_tracked_from_the_simulators_truth_stays_there(simulated_poster):
+    from ar_tracking.markerless.refine import edge_pyramid
+    from ar_tracking.markerless.tracker import ObjectTracker
+    from ar_tracking.sim import render_frame
+    folder, scenario, T = simulated_poster
+    gray = cv2.cvtColor(render_frame(scenario, 0, np.random.default_rng(0)), cv2.COLOR_BGR2GRAY)
+    tracker = ObjectTracker(load_planar_template(folder / 'poster.png', width_m=0.4), scenario.camera_model)
+    start = T.copy()
+    start[:3, 3] += [0.004, -0.003, 0.01]
+    tracker.init_pose(start)
+    state = tracker.update(edge_pyramid(gray))
+    assert state.state == 'tracking' and state.score > 0.9
+    assert rotation_angle_deg(state.T_camera_model[:3, :3].T @ T[:3, :3]) < 0.2
+    assert np.linalg.norm(state.T_camera_model[:3, 3] - T[:3, 3]) < 0.002
+
+
+def test_the_test_scenes_template_is_the_simulators(simulated_poster):
+    """``scenes.render_template`` at a pose draws what the simulator draws there (pinhole, flat light)."""
+    from ar_tracking.camera.model import load_camera_yaml
+    from ar_tracking.markerless.scenes import render_template
+    from ar_tracking.sim import render_frame
+    folder, _, T = simulated_poster
+    scenario = _template_scenario(folder, 'sim_640x480_pinhole.yaml', '{ambient: 1.0, diffuse: 0.0, background: 0.45}')
+    simulated = cv2.cvtColor(render_frame(scenario, 0, None), cv2.COLOR_BGR2GRAY).astype(float)
+    ours = render_template(load_camera_yaml(REPO / 'bags/cameras/sim_640x480_pinhole.yaml'),
+                           cv2.imread(str(folder / 'poster.png'), cv2.IMREAD_GRAYSCALE), 0.4, T,
+                           np.full((480, 640), 0.45 * 255), noise_sigma=0).astype(float)
+    assert np.abs(simulated - ours).mean() < 1.0

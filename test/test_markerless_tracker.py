@@ -63,7 +63,7 @@ def test_planar_template_tracks_under_a_lighting_change(tmp_path):
     rng = np.random.default_rng(1)
     errors, scores = [], []
     for k in range(10):
-        T = make_transform(matrix_from_rpy(0.3 + 0.01 * k, -0.2, 0.1), [0.01 * k, 0.0, 1.0])
+        T = make_transform(matrix_from_rpy(np.pi + 0.3 + 0.01 * k, -0.2, 0.1), [0.01 * k, 0.0, 1.0])
         frame = render_template(camera, image, 0.4, T, background, Lighting(gain=0.8, gamma=1.3), rng=rng)
         if k == 0:
             tracker.init_pose(make_transform(T[:3, :3], T[:3, 3] + [0.005, -0.004, 0.01]))
@@ -84,7 +84,7 @@ def test_template_larger_than_the_image_is_refused(tmp_path):
     model = load_planar_template(tmp_path / 'poster.png', width_m=0.4)
     with pytest.raises(DetectionError, match='poster.png.*larger than the 640x480 image'):
         train(model, CameraModel.from_intrinsics(640, 480, 600.0, 600.0, 319.5, 239.5),
-              PoseRange(distance_m=(0.2, 1.0)), progress=False)
+              PoseRange(distance_m=(0.2, 1.0), reference_rpy_deg=(180.0, 0.0, 0.0)), progress=False)
 
 
 # Frames: B background, O the box. Detection runs on one untracked frame in 3 (frames 0, 3, 6, ...);

@@ -40,6 +40,7 @@ def test_node_tracks_a_box_then_reports_lost(tmp_path):
     try:
         tracker = MarkerlessTrackerNode(parameter_overrides=[
             Parameter('model_files', value=[str(path)]), Parameter('model_names', value=['box']),
+            Parameter('units', value='m'),
             Parameter('distance_m', value=[0.9, 1.1]), Parameter('longitude_deg', value=[-10.0, 10.0]),
             Parameter('latitude_deg', value=[-10.0, 10.0]), Parameter('reference_rpy_deg', value=[28.6, 28.6, 11.5]),
             Parameter('view_step_deg', value=10.0)])
@@ -83,5 +84,65 @@ def test_node_tracks_a_box_then_reports_lost(tmp_path):
         assert np.linalg.norm(T_camera_model[:3, 3] - (T @ make_transform(np.eye(3), -offset))[:3, 3]) < 0.005
         tracker.destroy_node()
         probe.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+
+
+@pytest.fixture
+def box_stl(tmp_path):
+    path = tmp_path / 'box.stl'
+    trimesh.Trimesh(*box_mesh([0.2, 0.15, 0.1])).export(path)
+    return path
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('overrides, message', [
+    ({}, r"box.stl: the unit of the model is not given"),
+    ({'units': 'furlong'}, r"box.stl: unknown unit 'furlong'"),
+    ({'units': 'm', 'detect_effort': 'slow'}, r"parameter detect_effort 'slow' is not one of \['fast', 'thorough'\]"),
+    ({'units': 'm', 'distance_m': [2.5, 0.8]}, r'distance_m \[2.5, 0.8\] must be two finite numbers, low <= high'),
+    ({'units': 'm', 'longitude_deg': [10.0, -10.0]}, r'longitude_deg \[10.0, -10.0\]'),
+])
+def test_a_bad_configuration_stops_the_node_at_start_up(box_stl, overrides, message):
+    from ar_tracking.errors import ArTrackingError
+    from ar_tracking.nodes.markerless_tracker import MarkerlessTrackerNode
+
+    parameters = [Parameter('model_files', value=[str(box_stl)])]
+    parameters += [Parameter(name, value=value) for name, value in overrides.items()]
+    rclpy.init()
+    try:
+        with pytest.raises(ArTrackingError, match=message):
+            MarkerlessTrackerNode(parameter_overrides=parameters)
+    finally:
+        rclpy.try_shutdown()
+
+
+@pytest.mark.ros
+def test_a_range_the_camera_cannot_serve_is_trained_once_and_every_frame_rejected(box_stl, monkeypatch):
+    """At 100-200 m the box is under a pixel: no view shows it. That is known only once camera_info arrives;
+    the node then rejects each frame with the reason instead of training again on every one."""
+    from ar_tracking.nodes import markerless_tracker
+
+    trainings, real_train = [], markerless_tracker.train
+
+    def counted_train(model, camera, *args, **kwargs):
+        trainings.append(camera)
+        return real_train(model, camera, *args, **kwargs)
+
+    monkeypatch.setattr(markerless_tracker, 'train', counted_train)
+    rclpy.init()
+    try:
+        node = markerless_tracker.MarkerlessTrackerNode(parameter_overrides=[
+            Parameter('model_files', value=[str(box_stl)]), Parameter('units', value='m'),
+            Parameter('distance_m', value=[100.0, 200.0])])
+        background = textured_background(CAMERA).astype(np.uint8)
+        for k in range(3):
+            stamp = 1_000_000_000 + k * 33_000_000
+            node._on_camera_info(model_to_camera_info(CAMERA, stamp, 'camera_optical_frame'))
+            node._on_image(stamp, 'camera_optical_frame', background)
+        assert len(trainings) == 1
+        assert node.counts['rejected_configuration'] == 3 and node.counts['frames'] == 0
+        assert 'box.stl: no view of the pose range shows the model' in node.last_error
+        node.destroy_node()
     finally:
         rclpy.try_shutdown()

@@ -163,6 +163,23 @@ class PoseRange:
                         @ rotvec_to_matrix([0, np.radians(lon), 0]) @ R_ref))
         return out
 
+    def validate(self) -> 'PoseRange':
+        """Self, or a DetectionError naming the first bad field: ranges are (low, high) with low <= high, the
+        distances positive, the latitudes within +-90 deg, the view step positive."""
+        for name in ('longitude_deg', 'latitude_deg', 'roll_deg', 'distance_m'):
+            bounds = getattr(self, name)
+            if len(bounds) != 2 or not all(np.isfinite(bounds)) or bounds[0] > bounds[1]:
+                raise DetectionError(f'pose range: {name} {list(bounds)} must be two finite numbers, low <= high')
+        if self.distance_m[0] <= 0:
+            raise DetectionError(f'pose range: distance_m {list(self.distance_m)} must be positive')
+        if self.latitude_deg[0] < -90 or self.latitude_deg[1] > 90:
+            raise DetectionError(f'pose range: latitude_deg {list(self.latitude_deg)} must lie within -90..90')
+        if len(self.reference_rpy_deg) != 3 or not all(np.isfinite(self.reference_rpy_deg)):
+            raise DetectionError(f'pose range: reference_rpy_deg {list(self.reference_rpy_deg)} must be three numbers')
+        if not self.view_step_deg > 0:
+            raise DetectionError(f'pose range: view_step_deg {self.view_step_deg} must be positive')
+        return self
+
     @classmethod
     def from_dict(cls, data: dict) -> 'PoseRange':
         fields = {k: tuple(v) if isinstance(v, (list, tuple)) else v for k, v in data.items()}
@@ -205,9 +222,11 @@ def train(model: ObjectModel, camera: CameraModel, pose_range: PoseRange, cache_
     """Render the views of the pose range (cached in ``cache_dir`` when given) with a progress bar."""
     from tqdm import tqdm
 
+    try:
+        pose_range.validate()
+    except DetectionError as exc:
+        raise DetectionError(f'{model.path}: {exc}') from exc
     d_lo, d_hi = pose_range.distance_m
-    if not 0 < d_lo <= d_hi:
-        raise DetectionError(f'{model.path}: distance range {pose_range.distance_m} must be positive and ordered')
     distance = float(np.sqrt(d_lo * d_hi))
     cache_file = None
     if cache_dir is not None:
@@ -240,7 +259,10 @@ def train(model: ObjectModel, camera: CameraModel, pose_range: PoseRange, cache_
 
 
 def _save_cache(path: Path, shape: ShapeModel) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise DetectionError(f'{path.parent}: cannot make the cache folder of trained views ({exc.strerror})') from exc
     tmp = path.with_suffix('.tmp.npz')
     arrays = {'distance_m': np.array(shape.distance_m), 'count': np.array(len(shape.views))}
     for k, v in enumerate(shape.views):

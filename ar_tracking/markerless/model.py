@@ -87,8 +87,10 @@ def load_object_model(path, *, units: str | None, scale: float = 1.0, name: str 
         raise ModelError(f'{path}: model file not found')
     if path.suffix.lower() not in LOADERS:
         raise ModelError(f'{path}: unknown model format {path.suffix!r} (known: {", ".join(sorted(LOADERS))})')
-    if units not in UNIT_SCALE:
+    if not units:
         raise ModelError(f'{path}: the unit of the model is not given (units must be one of {sorted(UNIT_SCALE)})')
+    if units not in UNIT_SCALE:
+        raise ModelError(f'{path}: unknown unit {units!r} (units must be one of {sorted(UNIT_SCALE)})')
     try:
         loaded = load_mesh(path, scale=UNIT_SCALE[units] * float(scale))
     except MeshFileError as exc:
@@ -139,14 +141,18 @@ def _trackable_edges(mesh, crease_deg: float):
     return np.asarray(mesh.vertices, float)[edges], edge_faces, crease
 
 
+# A template's image axes (x along the columns, y down the rows, z into the page) to its model frame.
+_IMAGE_TO_MODEL = np.array([1.0, -1.0, -1.0])
+
+
 def load_planar_template(path, *, width_m: float, name: str | None = None, min_gradient: float = 20.0,
                          max_points: int = 2000) -> ObjectModel:
     """A flat printed pattern: its image and physical width (metres).
 
-    Model frame: origin at the image centre, x along the columns, y along the rows, z into
-    the pattern (the printed side faces -z). The trackable edges are the image's strongest
-    gradient points (grey levels per pixel) and the pattern's outline, each a short segment
-    along its edge.
+    Model frame, as a marker's and the simulator's ``type: template``: origin at the image centre,
+    x along the columns, y up the image (against the rows), z out of the printed face. The
+    trackable edges are the image's strongest gradient points (grey levels per pixel) and the
+    pattern's outline, each a short segment along its edge.
     """
     path = Path(path)
     if path.suffix.lower() not in IMAGE_FORMATS:
@@ -193,15 +199,16 @@ def load_planar_template(path, *, width_m: float, name: str | None = None, min_g
     a = np.column_stack([p - tangent * half, np.zeros(len(p))])
     b = np.column_stack([p + tangent * half, np.zeros(len(p))])
     vertices = np.array([[-hw, -hh, 0], [hw, -hh, 0], [hw, hh, 0], [-hw, hh, 0]], float)
-    # Wound so the normal is -z: the printed side faces the camera.
+    # Built in image axes (y down the rows), wound so that the printed side faces -z there; turned half
+    # about x into the model frame, where it faces +z.
     faces = np.array([[0, 2, 1], [0, 3, 2]])
-    return ObjectModel(name=name or path.stem, path=str(path), vertices=vertices, faces=faces,
-                       edge_points=np.stack([a, b], 1),
+    return ObjectModel(name=name or path.stem, path=str(path), vertices=vertices * _IMAGE_TO_MODEL, faces=faces,
+                       edge_points=np.stack([a, b], 1) * _IMAGE_TO_MODEL,
                        edge_faces=np.column_stack([np.zeros(len(a), np.int64), np.full(len(a), -1)]),
                        edge_is_crease=np.ones(len(a), bool), reference_point=np.zeros(3), planar=True)
 
 
-def load_model(path, *, units: str | None = 'm', scale: float = 1.0, name: str | None = None,
+def load_model(path, *, units: str | None = None, scale: float = 1.0, name: str | None = None,
                template_width_m: float = 0.0, reference_point=None) -> ObjectModel:
     """A CAD mesh, or a planar template when ``path`` is an image (then ``template_width_m`` is its width)."""
     path = Path(path)

@@ -113,12 +113,12 @@ def render_template(camera: CameraModel, template: np.ndarray, width_m: float, T
     """A printed planar pattern (grey image, ``width_m`` wide) seen at a pose, by its exact homography.
 
     Model frame as ``model.load_planar_template``: origin at the image centre, x along the
-    columns, y along the rows. No distortion (the homography is a pinhole's).
+    columns, y up the image, z out of the printed face. No distortion (the homography is a pinhole's).
     """
     h, w = template.shape
     m_per_px = width_m / w
-    # Template pixel (c, r) -> plane point ((c - (w-1)/2) m, (r - (h-1)/2) m, 0) -> camera pixel.
-    S = np.array([[m_per_px, 0, -(w - 1) / 2 * m_per_px], [0, m_per_px, -(h - 1) / 2 * m_per_px], [0, 0, 1]])
+    # Template pixel (c, r) -> plane point ((c - (w-1)/2) m, ((h-1)/2 - r) m, 0) -> camera pixel.
+    S = np.array([[m_per_px, 0, -(w - 1) / 2 * m_per_px], [0, -m_per_px, (h - 1) / 2 * m_per_px], [0, 0, 1]])
     R, t = T_camera_model[:3, :3], T_camera_model[:3, 3]
     H = camera.K @ np.column_stack([R[:, 0], R[:, 1], t]) @ S
     size = (camera.width, camera.height)

@@ -20,7 +20,8 @@ from std_msgs.msg import Float64
 from visualization_msgs.msg import MarkerArray
 
 from ar_tracking.errors import ArTrackingError
-from ar_tracking.markerless.detect import DETECT_MAX_FALSE_ALARM, DETECT_MIN_SCORE, Detector, PoseRange, train
+from ar_tracking.markerless.detect import (DETECT_MAX_FALSE_ALARM, DETECT_MIN_SCORE, EFFORTS, DetectionError, Detector,
+                                           PoseRange, train)
 from ar_tracking.markerless.model import ModelError, load_model
 from ar_tracking.markerless.tracker import (ACCELERATION_SIGMA_DEG, ACCELERATION_SIGMA_M, MAX_FALSE_ALARM,
                                             MIN_SCORE, MOTION_SIGMA_DEG, MOTION_SIGMA_M, TURN_CHECK_EVERY_N_FRAMES,
@@ -46,7 +47,8 @@ class MarkerlessTrackerNode(DiagnosedNode):
                         '(planar template)', read_only=True)
         names = declare(self, 'model_names', [''], 'One name per model file (default: the file stem)',
                         read_only=True)
-        units = declare(self, 'units', 'm', 'Unit of the CAD coordinates: m, cm, mm, in, ft', read_only=True)
+        units = declare(self, 'units', '', 'Unit of the CAD coordinates: m, cm, mm, in, ft (required for a CAD '
+                        'model: a unit-less number is the commonest way to be off by 1000)', read_only=True)
         scale = declare(self, 'scale', 1.0, 'Extra scale factor of the CAD coordinates', low=1e-6, high=1e6,
                         read_only=True)
         width = declare(self, 'template_width_m', 0.0, 'Physical width of a planar template image, m',
@@ -108,6 +110,9 @@ class MarkerlessTrackerNode(DiagnosedNode):
         wait_ms = declare(self, 'sync_max_wait_ms', 200.0, 'How long a frame waits for its camera_info', low=0.0,
                           high=10000.0, read_only=True)
         self.publish_debug = declare(self, 'publish_debug_image', False, 'Publish markerless/debug_image')
+        self.pose_range.validate()
+        if self.detect_effort not in EFFORTS:
+            raise DetectionError(f'parameter detect_effort {self.detect_effort!r} is not one of {sorted(EFFORTS)}')
         files = [f for f in files if f]
         if not files:
             raise ModelError('parameter model_files is empty: give at least one model file')
@@ -121,6 +126,7 @@ class MarkerlessTrackerNode(DiagnosedNode):
                                                  'T_target_model': m.T_reference_model, 'mesh_scale': m.file_scale_m}
                             for m in self.models]
         self.tracker = None
+        self._configuration_error = None
         self._camera = None
         self.states = []
         self.sync = StampSynchronizer(('image', 'info'), slop_ns=int(slop_ms * 1e6), max_wait_ns=int(wait_ms * 1e6))
@@ -143,27 +149,32 @@ class MarkerlessTrackerNode(DiagnosedNode):
         self._process(self.sync.add('image', stamp_ns, (stamp_ns, frame_id, image)))
 
     def _ensure_tracker(self, camera) -> bool:
-        """Train (or load from the cache) once per camera model."""
-        if self._camera is not None and camera.width == self._camera.width and (camera.K == self._camera.K).all():
-            return True
-        try:
-            trackers = [ObjectTracker(m, camera, Detector(m, camera, train(m, camera, self.pose_range, self.cache_dir,
-                                                                             progress=False), self.detect_min_score,
-                                                                effort=self.detect_effort,
-                                                                max_false_alarm=self.detect_max_false_alarm),
-                                      self.min_score, max_false_alarm=self.max_false_alarm,
-                                      turn_check_every_n_frames=self.turn_check_every,
-                                      detect_every_n_frames=self.detect_every,
-                                      detect_budget=self.detect_budget, motion_sigma_m=self.motion_sigma_m,
-                                      motion_sigma_deg=self.motion_sigma_deg,
-                                      acceleration_sigma_m=self.acceleration_sigma_m,
-                                      acceleration_sigma_deg=self.acceleration_sigma_deg) for m in self.models]
-            self.tracker = MultiTracker(trackers)
-        except ArTrackingError as exc:
-            self.reject('configuration', exc)
+        """Train (or load from the cache) once per camera model. A camera the configuration cannot serve (a
+        pose range in which the model is too small or too large to see) is not trained for again until
+        camera_info changes: each of its frames is rejected with the same reason."""
+        if self._camera is None or camera.width != self._camera.width or (camera.K != self._camera.K).any():
+            self._camera, self.tracker = camera, None
+            try:
+                self.tracker = self._trained(camera)
+            except ArTrackingError as exc:
+                self._configuration_error = exc
+        if self.tracker is None:
+            self.reject('configuration', self._configuration_error)
             return False
-        self._camera = camera
         return True
+
+    def _trained(self, camera) -> MultiTracker:
+        """The models' trackers for this camera, each with its detector trained over the pose range."""
+        detectors = [Detector(m, camera, train(m, camera, self.pose_range, self.cache_dir, progress=False),
+                              self.detect_min_score, effort=self.detect_effort,
+                              max_false_alarm=self.detect_max_false_alarm) for m in self.models]
+        return MultiTracker([ObjectTracker(m, camera, detector, self.min_score, max_false_alarm=self.max_false_alarm,
+                                           turn_check_every_n_frames=self.turn_check_every,
+                                           detect_every_n_frames=self.detect_every, detect_budget=self.detect_budget,
+                                           motion_sigma_m=self.motion_sigma_m, motion_sigma_deg=self.motion_sigma_deg,
+                                           acceleration_sigma_m=self.acceleration_sigma_m,
+                                           acceleration_sigma_deg=self.acceleration_sigma_deg)
+                             for m, detector in zip(self.models, detectors)])
 
     def _process(self, matched: list) -> None:
         for item in matched:
