@@ -3,7 +3,9 @@
 Prints: tracking frames/s at 640x480 for a ~500-triangle model on one core; detection time
 over +-30 deg longitude/latitude, full roll, 0.8-2.5 m (target <= 0.3 s), how many random
 poses it finds (translation within 1 % of the distance; rotation error up to the subject's
-symmetries) and how many frames without the object it wrongly reports a pose in; and OpenCV
+symmetries), on how many it reports a wrong pose instead, and how many frames without the
+object it wrongly reports a pose in. Detection is judged at the score the node and track-model
+demand (DETECT_MIN_SCORE) and, for comparison, at the Detector's own default. And OpenCV
 matchTemplate over the same views, rotations and scales as the baseline, with the ratio.
 Threads are pinned to one (OpenCV, BLAS) and times are CPU times of this process, so other
 load on the machine does not inflate them; wall times are printed beside. The compiled (numba)
@@ -25,7 +27,7 @@ import trimesh  # noqa: E402
 
 from ar_tracking.camera.model import CameraModel  # noqa: E402
 from ar_tracking.geometry.transforms import make_transform, matrix_from_rpy, rotation_angle_deg  # noqa: E402
-from ar_tracking.markerless.detect import Detector, PoseRange, train  # noqa: E402
+from ar_tracking.markerless.detect import DETECT_MIN_SCORE, Detector, PoseRange, train  # noqa: E402
 from ar_tracking.markerless.model import load_object_model  # noqa: E402
 from ar_tracking.markerless.refine import edge_pyramid  # noqa: E402
 from ar_tracking.markerless.scenes import SceneObject, render_frame, textured_background  # noqa: E402
@@ -69,9 +71,10 @@ def random_pose(rng: np.random.Generator) -> np.ndarray:
 
 
 def detection_trials(model, detector, background, trials: int = 10):
-    """Median CPU s, poses found, their rotation errors (deg) and the scenes, over random poses of the range."""
+    """Median CPU s, poses found, wrong poses reported, the found ones' rotation errors (deg) and the scenes,
+    over random poses of the range."""
     rng = np.random.default_rng(1)
-    cpu, found, rotation_errors, scenes = [], 0, [], []
+    cpu, found, wrong, rotation_errors, scenes = [], 0, 0, [], []
     for _ in range(trials):
         T = random_pose(rng)
         d = T[2, 3]
@@ -80,11 +83,15 @@ def detection_trials(model, detector, background, trials: int = 10):
         with Clock() as clock:
             result = detector.detect(edge_pyramid(frame))
         cpu.append(clock.cpu)
-        if result is not None and np.linalg.norm(result.T_camera_model[:3, 3] - T[:3, 3]) < 0.01 * d:
+        if result is None:
+            continue
+        if np.linalg.norm(result.T_camera_model[:3, 3] - T[:3, 3]) < 0.01 * d:
             found += 1
             rotation_errors.append(min(rotation_angle_deg(result.T_camera_model[:3, :3].T @ T[:3, :3] @ S)
                                        for S in SYMMETRIES[model.name]))
-    return float(np.median(cpu)), found, rotation_errors, scenes
+        else:
+            wrong += 1
+    return float(np.median(cpu)), found, wrong, rotation_errors, scenes
 
 
 def false_detections(detector, frames: int = 10) -> int:
@@ -133,19 +140,21 @@ def main():
     for subject in (model, load_object_model(box_path, units='m')):
         with Clock() as clock:
             shape = train(subject, CAMERA, pose_range, progress=False)
-            detector = Detector(subject, CAMERA, shape)
+            detector = Detector(subject, CAMERA, shape, DETECT_MIN_SCORE)
         detector.detect(edge_pyramid(frames[0]))   # the timed trials start with the kernels compiled
         print(f'training {subject.name}: {len(shape.views)} views -> {detector.n_templates} templates in '
               f'{clock.cpu:.2f} s CPU')
-        detect_s, found, rotation_errors, scenes = detection_trials(subject, detector, background, trials)
-        print(f'detection of {subject.name} over the full range: median {detect_s:.3f} s CPU per image (target '
-              f'<= 0.3 s); {found}/{len(scenes)} found within 1 % of the distance, rotation error of those median '
-              f'{np.median(rotation_errors):.1f} deg, max {np.max(rotation_errors):.1f} deg; '
+        detect_s, found, wrong, rotation_errors, scenes = detection_trials(subject, detector, background, trials)
+        print(f'detection of {subject.name} over the full range, min score {DETECT_MIN_SCORE:g} (the node\'s): '
+              f'median {detect_s:.3f} s CPU per image (target <= 0.3 s); {found}/{trials} found within 1 % of the '
+              f'distance, {wrong} wrong poses, {trials - found - wrong} no pose; rotation error of those found '
+              f'median {np.median(rotation_errors):.1f} deg, max {np.max(rotation_errors):.1f} deg; '
               f'{false_detections(detector, trials)}/{trials} frames without the object give a pose')
-        thorough_s, thorough_found, _, _ = detection_trials(
-            subject, Detector(subject, CAMERA, shape, effort='thorough'), background, trials)
-        print(f'  effort thorough (twice the matches at every stage): median {thorough_s:.3f} s CPU, '
-              f'{thorough_found}/{len(scenes)} found')
+        for label, other in (('min score 0.5 (the Detector\'s default)', Detector(subject, CAMERA, shape)),
+                             (f'effort thorough (twice the matches at every stage), min score {DETECT_MIN_SCORE:g}',
+                              Detector(subject, CAMERA, shape, DETECT_MIN_SCORE, effort='thorough'))):
+            other_s, other_found, other_wrong, _, _ = detection_trials(subject, other, background, trials)
+            print(f'  {label}: median {other_s:.3f} s CPU, {other_found}/{trials} found, {other_wrong} wrong poses')
 
     # Baseline (on the last subject, the box): matchTemplate of each trained view's edge template on the Canny
     # image at 10-degree roll steps and 6 scales over 0.8-2.5 m, i.e. the same pose range searched exhaustively.
