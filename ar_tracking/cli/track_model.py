@@ -64,17 +64,18 @@ def add_arguments(parser) -> None:
                         help='detection effort: fast, or thorough (twice the matches at every stage, about 1.6x '
                              'the time, finds more)')
     range_help = 'detection pose range (the node\'s parameter of that name): %s, default %s'
-    parser.add_argument('--longitude-deg', type=float, nargs=2, default=defaults.longitude_deg,
+    parser.add_argument('--longitude-deg', type=float, nargs=2, metavar=('LO', 'HI'), default=defaults.longitude_deg,
                         help=range_help % ('turn about the camera\'s y axis, deg', '%(default)s'))
-    parser.add_argument('--latitude-deg', type=float, nargs=2, default=defaults.latitude_deg,
+    parser.add_argument('--latitude-deg', type=float, nargs=2, metavar=('LO', 'HI'), default=defaults.latitude_deg,
                         help=range_help % ('turn about the camera\'s x axis, deg', '%(default)s'))
-    parser.add_argument('--roll-deg', type=float, nargs=2, default=defaults.roll_deg,
+    parser.add_argument('--roll-deg', type=float, nargs=2, metavar=('LO', 'HI'), default=defaults.roll_deg,
                         help=range_help % ('turn about the optical axis, deg', '%(default)s'))
-    parser.add_argument('--distance-m', type=float, nargs=2, default=defaults.distance_m,
+    parser.add_argument('--distance-m', type=float, nargs=2, metavar=('LO', 'HI'), default=defaults.distance_m,
                         help=range_help % ('depth of the reference point, m', '%(default)s'))
     parser.add_argument('--view-step-deg', type=float, default=defaults.view_step_deg,
                         help=range_help % ('step of the trained views, deg', '%(default)s'))
-    parser.add_argument('--reference-rpy-deg', type=float, nargs=3, default=defaults.reference_rpy_deg,
+    parser.add_argument('--reference-rpy-deg', type=float, nargs=3, metavar=('R', 'P', 'Y'),
+                        default=defaults.reference_rpy_deg,
                         help='detection: the model\'s orientation in the camera at the centre of the range '
                              '(roll pitch yaw, deg; every --model). 0 0 0 puts the model\'s axes along the '
                              'camera\'s, which then sees its -z side; a camera looking down on a model drawn z up, '
