@@ -59,17 +59,7 @@ def test_json_with_init_pose(scene, capsys):
     (['--init-pose', '/nonexistent/init.txt'], 'cannot read the initial pose'),
     (['--init-pose', '{folder}/init_nan.txt'], 'init_nan.txt: the initial pose must be finite numbers'),
     (['--camera', '{folder}/frame0.png'], 'frame0.png: cannot read camera calibration (not a text file'),
-])
-def test_bad_input_exits_with_one_line(scene, capsys, extra, message):
-    folder, _ = scene
-    args = ['track-model', '--model', str(folder / 'box.stl'), '--units', 'mm', '--camera', str(folder / 'cam.yaml'),
-            '--images', str(folder / 'frame*.png')] + [e.format(folder=folder) for e in extra]
-    assert main(args) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert message in err[-1]
-
-
-@pytest.mark.parametrize('extra, message', [
+    # Refused by the argument parser, naming the option.
     (['--min-score', '2'], 'argument --min-score: 2 is not in [0, 1]'),
     (['--detect-min-score', '-0.1'], 'argument --detect-min-score: -0.1 is not in [0, 1]'),
     (['--max-false-alarm', '-1'], 'argument --max-false-alarm: -1 is not in (0, 1]'),
@@ -77,13 +67,17 @@ def test_bad_input_exits_with_one_line(scene, capsys, extra, message):
     (['--scale', '-1'], 'argument --scale: -1 is not in (0, 1e+06]'),
     (['--turn-check-every-n-frames', '-1'], 'argument --turn-check-every-n-frames: -1 is negative'),
 ])
-def test_an_option_out_of_its_range_is_refused_by_name(scene, capsys, extra, message):
+def test_bad_input_exits_with_one_line(scene, capsys, extra, message):
     folder, _ = scene
-    with pytest.raises(SystemExit) as info:
-        main(['track-model', '--model', str(folder / 'box.stl'), '--units', 'mm', '--camera', str(folder / 'cam.yaml'),
-              '--images', str(folder / 'frame*.png')] + extra)
-    assert info.value.code == 2
-    assert message in capsys.readouterr().err.strip().splitlines()[-1]
+    args = ['track-model', '--model', str(folder / 'box.stl'), '--units', 'mm', '--camera', str(folder / 'cam.yaml'),
+            '--images', str(folder / 'frame*.png')] + [e.format(folder=folder) for e in extra]
+    try:
+        code = main(args)
+    except SystemExit as exc:
+        code = exc.code
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert message in err[-1]
 
 
 @pytest.mark.parametrize('x, y', [(2.5, 0.0), (-5.0, 0.0), (0.0, 3.0)], ids=['right', 'left', 'below'])

@@ -8,6 +8,7 @@ import trimesh
 
 from ar_tracking.geometry.transforms import invert_transform, rotation_angle_deg
 from ar_tracking.markerless.model import ModelError, load_model, load_object_model, load_planar_template
+from ar_tracking.markerless.scenes import printed_pattern
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -130,18 +131,6 @@ def test_edges_hidden_behind_another_part_are_not_sampled(tmp_path):
     assert np.count_nonzero(front) >= 0.8 * 4 * 0.05 * 600 / 1.125 / 3.0, np.count_nonzero(front)
 
 
-def _marked_poster(path):
-    """A printed pattern with a mark in its top-left corner, so that a half turn is no symmetry of it."""
-    rng = np.random.default_rng(0)
-    image = np.full((300, 400), 220, np.uint8)
-    for _ in range(12):
-        x, y = (int(v) for v in rng.integers(20, 380, 2))
-        cv2.circle(image, (x, min(y, 280)), int(rng.integers(10, 40)), int(rng.integers(0, 120)), -1)
-    cv2.rectangle(image, (30, 30), (369, 269), 30, 6)
-    cv2.rectangle(image, (45, 45), (95, 95), 0, -1)
-    cv2.imwrite(str(path), image)
-
-
 def _template_scenario(folder, camera_file, lighting):
     from ar_tracking.sim import Scenario
     return Scenario.from_text(f"""
@@ -161,7 +150,7 @@ objects:
 def simulated_poster(tmp_path_factory):
     """The poster as the simulator's ``type: template`` and T_camera_model by its truth."""
     folder = tmp_path_factory.mktemp('template')
-    _marked_poster(folder / 'poster.png')
+    cv2.imwrite(str(folder / 'poster.png'), printed_pattern(corner_mark=True))
     scenario = _template_scenario(folder, 'sim_640x480.yaml', '{ambient: 0.9, diffuse: 0.1, background: 0.45}')
     truth = scenario.truth(0)
     return folder, scenario, invert_transform(truth['camera']) @ truth['poster']

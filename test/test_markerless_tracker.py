@@ -38,14 +38,10 @@ def test_names_must_differ(mesh_path):
 
 
 def poster(path):
-    """A printed pattern: dark blobs and a frame on white, 400 x 300 px."""
     import cv2
-    rng = np.random.default_rng(0)
-    image = np.full((300, 400), 220, np.uint8)
-    for _ in range(12):
-        x, y = (int(v) for v in rng.integers(20, 380, 2))
-        cv2.circle(image, (x, min(y, 280)), int(rng.integers(10, 40)), int(rng.integers(0, 120)), -1)
-    cv2.rectangle(image, (30, 30), (369, 269), 30, 6)
+
+    from ar_tracking.markerless.scenes import printed_pattern
+    image = printed_pattern()
     cv2.imwrite(str(path), image)
     return image
 

@@ -100,6 +100,20 @@ def render_frame(camera: CameraModel, objects: list, background: np.ndarray, lig
     return frame, masks
 
 
+def printed_pattern(corner_mark: bool = False) -> np.ndarray:
+    """A planar template to print, 400 x 300 px grey: dark blobs and a frame on white; with ``corner_mark``
+    also a black square in its top-left corner, so that a half turn is no symmetry of it."""
+    rng = np.random.default_rng(0)
+    image = np.full((300, 400), 220, np.uint8)
+    for _ in range(12):
+        x, y = (int(v) for v in rng.integers(20, 380, 2))
+        cv2.circle(image, (x, min(y, 280)), int(rng.integers(10, 40)), int(rng.integers(0, 120)), -1)
+    cv2.rectangle(image, (30, 30), (369, 269), 30, 6)
+    if corner_mark:
+        cv2.rectangle(image, (45, 45), (95, 95), 0, -1)
+    return image
+
+
 def box_mesh(size_m) -> tuple[np.ndarray, np.ndarray]:
     """A closed, outward-wound box centred on its origin: (vertices, faces)."""
     import trimesh
