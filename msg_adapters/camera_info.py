@@ -5,13 +5,10 @@ An uncalibrated driver publishes K = 0 and an empty D; that converts (the model'
 """
 import numpy as np
 
-from ar_tracking.camera.model import DISTORTION_MODELS, CameraModel
+from ar_tracking.camera.model import DISTORTION_MODELS, DISTORTION_SIZES, CameraModel
 from msg_adapters.errors import MessageError, reads
 from msg_adapters.factory import RCLPY
 from msg_adapters.time import make_header
-
-# Coefficient counts each model accepts (OpenCV reads 4, 5, 8, 12 or 14 for the pinhole models).
-D_SIZES = {'plumb_bob': (5,), 'rational_polynomial': (8, 12, 14), 'equidistant': (4,)}
 
 
 def _matrix(values, size: int, field: str, what: str) -> np.ndarray:
@@ -36,10 +33,10 @@ def camera_info_to_model(msg) -> CameraModel:
     if model_name not in DISTORTION_MODELS:
         raise MessageError(f'{what}: distortion_model must be one of {", ".join(DISTORTION_MODELS)}')
     if D.size == 0:
-        D = np.zeros(D_SIZES[model_name][0])
+        D = np.zeros(DISTORTION_SIZES[model_name][0])
     D = _matrix(D, D.size, 'd', what)
-    if D.size not in D_SIZES[model_name]:
-        raise MessageError(f'{what}: d needs {" or ".join(map(str, D_SIZES[model_name]))} coefficients '
+    if D.size not in DISTORTION_SIZES[model_name]:
+        raise MessageError(f'{what}: d needs {" or ".join(map(str, DISTORTION_SIZES[model_name]))} coefficients '
                            f'for {model_name}, got {D.size}')
     K = _matrix(msg.k, 9, 'k', what).reshape(3, 3)
     R = _matrix(msg.r, 9, 'r', what).reshape(3, 3)

@@ -85,11 +85,24 @@ def test_cli_writes_yaml_and_json(tmp_path, capsys):
     assert (model.width, model.height) == (660, 500)
 
 
-def test_cli_rejects_bad_csv(tmp_path, capsys):
+@pytest.mark.parametrize('content, extra, message', [
+    ('X,Y,Z,u,v\n1,2,3,4\n', [], '5 columns'),
+    (b'\x89PNG\r\n\x1a\n\xff\xd8', [], 'points.csv: not a text file, so not CSV'),
+    ('X,Y,Z,u,v\n1,2,3,4,5\n', ['--width', '-640'], 'argument --width: -640 is not a positive number of pixels'),
+])
+def test_cli_rejects_bad_input_with_one_line(tmp_path, capsys, content, extra, message):
     csv = tmp_path / 'points.csv'
-    csv.write_text('X,Y,Z,u,v\n1,2,3,4\n')
-    assert main(['calibrate', 'dlt', '--points', str(csv), '--out', str(tmp_path / 'c.yaml')]) == 2
-    assert '5 columns' in capsys.readouterr().err
+    if isinstance(content, bytes):
+        csv.write_bytes(content)
+    else:
+        csv.write_text(content)
+    try:
+        code = main(['calibrate', 'dlt', '--points', str(csv), '--out', str(tmp_path / 'c.yaml')] + extra)
+    except SystemExit as exc:
+        code = exc.code
+    assert code == 2
+    assert message in capsys.readouterr().err.strip().splitlines()[-1]
+    assert not (tmp_path / 'c.yaml').exists()
 
 
 def test_decomposition_matches_the_closed_form_of_the_course():

@@ -52,6 +52,9 @@ def test_thesis_vector_fits_plumb_bob_to_a_small_fraction_of_a_pixel(tmp_path, c
     (dict(width=0), 'image size'),
     (dict(kappa=5e6), 'folds the image'),
     (dict(kappa=-5e5), 'folds the image'),
+    (dict(cx=float('nan')), r'principal point \(nan, 287.856\) is not finite'),
+    (dict(focus=float('inf')), 'focus, sx and sy must be finite'),
+    (dict(width=1, height=1), 'image size 1x1 is smaller than 8x8 px'),
 ])
 def test_bad_parameters(change, match):
     params = {**THESIS, **change}
@@ -60,3 +63,12 @@ def test_bad_parameters(change, match):
         division = HalconDivision(params['focus'], params['kappa'], params['sx'], params['sy'], params['cx'],
                                   params['cy'], params['width'], params['height'])
         fit_plumb_bob(division)
+
+
+def test_a_large_image_is_sampled_on_a_coarser_grid():
+    """The grid stays near MAX_SAMPLES however large the image (a 100000 px square exhausted the memory)."""
+    from ar_tracking.calibration.halcon import GRID_STEP_PX, MAX_SAMPLES, image_samples
+    assert len(image_samples(720, 576)) == len(image_samples(720, 576, GRID_STEP_PX, max_samples=10 ** 9))
+    samples = image_samples(100_000, 100_000)
+    assert len(samples) <= 1.01 * MAX_SAMPLES
+    assert samples.min(axis=0).tolist() == [0, 0] and samples.max(axis=0).tolist() == [99_999, 99_999]

@@ -151,3 +151,34 @@ def test_cli_refuses_a_partial_intrinsics_yaml(facility, tmp_path, capsys):
                  '--screen', str(tmp_path / 'screen.yaml'), '--out', str(tmp_path / 'hil.yaml')]) == 2
     assert "missing key 'camera_matrix'" in capsys.readouterr().err
     assert not (tmp_path / 'hil.yaml').exists()
+
+
+@pytest.mark.parametrize('corrupt, message', [
+    (lambda path: path.write_bytes(b'\x89PNG\r\n\x1a\n\xff\xd8'), 'fit.csv: not a text file, so not CSV'),
+    (lambda path: path.write_text(path.read_text().replace('\n', '\n0,nan,1.0,2.0,3.0\n', 1)),
+     'fit.csv: dot coordinates must be finite numbers'),
+])
+def test_cli_refuses_unreadable_or_non_finite_dots(facility, tmp_path, capsys, corrupt, message):
+    save_camera_yaml(facility.camera, tmp_path / 'camera.yaml')
+    save_camera_yaml(facility.screen, tmp_path / 'screen.yaml')
+    write_pairs(tmp_path / 'fit.csv', *facility.patterns(seed=1, count=50))
+    corrupt(tmp_path / 'fit.csv')
+    assert main(['calibrate', 'hil', '--pairs', str(tmp_path / 'fit.csv'), '--camera', str(tmp_path / 'camera.yaml'),
+                 '--screen', str(tmp_path / 'screen.yaml'), '--out', str(tmp_path / 'hil.yaml')]) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / 'hil.yaml').exists()
+
+
+@pytest.mark.parametrize('plot, message', [('cdf.txt', 'cdf.txt: give the name of a .png file'),
+                                           ('.', '.: give the name of a .png file')])
+def test_a_plot_that_is_no_png_file_is_refused_before_the_fit(facility, tmp_path, capsys, monkeypatch, plot, message):
+    """matplotlib picks the format from the name (a .txt failed after the fit), and a folder became folder.png."""
+    monkeypatch.chdir(tmp_path)
+    save_camera_yaml(facility.camera, tmp_path / 'camera.yaml')
+    save_camera_yaml(facility.screen, tmp_path / 'screen.yaml')
+    write_pairs(tmp_path / 'fit.csv', *facility.patterns(seed=1, count=50))
+    with pytest.raises(SystemExit) as info:
+        main(['calibrate', 'hil', '--pairs', 'fit.csv', '--camera', 'camera.yaml', '--screen', 'screen.yaml',
+              '--plot', plot, '--out', 'hil.yaml'])
+    assert info.value.code == 2 and message in capsys.readouterr().err
+    assert not (tmp_path / 'hil.yaml').exists()

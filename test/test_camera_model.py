@@ -1,4 +1,6 @@
-"""CameraModel's unit-plane helpers (line-of-sight directions) and IFoV."""
+"""CameraModel's unit-plane helpers (line-of-sight directions), IFoV, and what validate() refuses."""
+import re
+
 import numpy as np
 import pytest
 
@@ -31,3 +33,31 @@ def test_project_ideal_is_the_projection_with_its_distortion_undone():
     assert np.allclose(distorted.project_ideal(points), distorted.undistort_pixels(distorted.project(points)),
                        atol=1e-3)
     assert not np.allclose(distorted.project_ideal(points), distorted.project(points), atol=0.5)
+
+
+def _camera(**fields):
+    model = dict(width=640, height=480, K=[[500, 0, 320], [0, 500, 240], [0, 0, 1]], D=[0.0] * 5)
+    model.update(fields)
+    return CameraModel(**{k: np.asarray(v, float) if k in ('K', 'D') else v for k, v in model.items()})
+
+
+@pytest.mark.parametrize('fields, message', [
+    ({'D': [0.1, 0.0]}, 'plumb_bob needs 5 coefficients, got 2'),
+    ({'D': [0.0] * 6}, 'plumb_bob needs 5 coefficients, got 6'),
+    ({'D': [0.0] * 9, 'distortion_model': 'rational_polynomial'}, 'rational_polynomial needs 8 or 12 or 14'),
+    ({'distortion_model': 'equidistant'}, 'equidistant needs 4 coefficients, got 5'),
+    ({'distortion_model': 'fisheye'}, "distortion model 'fisheye' is not one of"),
+    ({'K': [[0, 0, 320], [0, 0, 240], [0, 0, 1]]}, 'focal length fx=0, fy=0 is not positive'),
+    ({'D': [np.nan, 0, 0, 0, 0]}, 'K or D holds NaN or Inf'),
+    ({'width': 0}, 'image size 0x480 is not positive'),
+])
+def test_an_unusable_camera_model_is_refused_with_the_reason(fields, message):
+    from ar_tracking.camera.model import CameraModelError
+    with pytest.raises(CameraModelError, match=re.escape(message)):
+        _camera(**fields).validate()
+
+
+@pytest.mark.parametrize('fields', [{}, {'D': [0.0] * 8, 'distortion_model': 'rational_polynomial'},
+                                    {'D': [0.0] * 4, 'distortion_model': 'equidistant'}])
+def test_a_usable_camera_model_passes(fields):
+    assert _camera(**fields).validate() is not None

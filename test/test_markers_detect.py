@@ -87,6 +87,14 @@ def test_apriltag_backend_refuses_aruco_dictionaries():
         make_backend(get_dictionary('DICT_4X4_50'), 'zbar')
 
 
+@pytest.mark.parametrize('backend', ['apriltag', 'aruco'])
+@pytest.mark.parametrize('shape', [(1, 1), (2, 2), (1, 640), (640, 2), (7, 7)])
+def test_an_image_too_small_for_any_marker_finds_none(backend, shape):
+    """pupil_apriltags segfaulted on images under 3 px a side."""
+    dictionary = get_dictionary('DICT_APRILTAG_36h11')
+    assert make_backend(dictionary, backend).detect(np.full(shape, 128, np.uint8)) == []
+
+
 @pytest.mark.parametrize('distance_m', [0.4, 1.0, 2.0])  # a 6 cm marker 79, 31 and 15 px wide
 def test_edge_refinement_removes_the_subpix_bias(distance_m):
     """cornerSubPix pulls the L-corners of a marker inwards; fitting the edges does not.

@@ -45,6 +45,11 @@ def test_custom_dictionary_detects_its_ids():
     ('marker_size_bits: 3\nmarkers: {}', 'non-empty'),
     ('marker_size_bits: 3\nmarkers: {-1: ["100", "000", "000"]}', 'non-negative'),
     ('markers: [', 'not valid YAML'),
+    ('marker_size_bits: 3\nborder_bits: 1000000\nmarkers: {1: ["100", "000", "000"]}',
+     r'border_bits must be an integer from 1 to marker_size_bits \(3\)'),
+    # 100/000/000 turned by 90 deg differs from itself in 2 bits: no error can be corrected.
+    ('marker_size_bits: 3\nmax_correction_bits: 1\nmarkers: {1: ["100", "000", "000"]}',
+     'max_correction_bits 1 is more than these codes can correct: the nearest two .* differ in 2 bits, so at most 0'),
     (b'\x89PNG\r\n\x1a\n\xff\xfe', 'd.yaml: cannot read dictionary \\(not a text file'),
 ])
 def test_bad_custom_dictionaries(tmp_path, text, message):

@@ -78,6 +78,22 @@ def test_example_yaml_loads():
     ('maps: [{name: m, markers: [{id: 77, size_m: 0.1}]}]', r'ids \[77\] are not in dictionary DICT_4X4_50'),
     ('maps: [{name: b, grid_board: {cols: 10, rows: 10, marker_size_m: 0.04, separation_m: 0.01}}]',
      'not in dictionary'),
+    # What cv2.aruco would fail on with a SystemError, and names no topic can carry.
+    ('maps: [{name: b, grid_board: {cols: -3, rows: 2, marker_size_m: 0.04, separation_m: 0.01}}]',
+     r"map.yaml: grid_board 'b': the counts \[-3, 2\] must be integers of at least 1"),
+    ('maps: [{name: b, grid_board: {cols: 3, rows: 2, marker_size_m: 0.0, separation_m: 0.01}}]',
+     'marker_size_m 0.0 must be a positive length'),
+    ('maps: [{name: b, grid_board: {cols: 3, rows: 2, marker_size_m: 0.04, separation_m: -0.01}}]',
+     'separation_m -0.01 must be zero or a positive length'),
+    ('maps: [{name: c, charuco_board: {squares_x: 1, squares_y: 4, square_m: 0.04, marker_m: 0.03}}]',
+     "charuco_board 'c': the counts"),
+    ('maps: [{name: m, markers: [{id: 1, size_m: .nan}]}]', 'marker 1 size_m nan must be a positive length'),
+    ('maps: [{name: m, markers: [{id: 1, size_m: -0.1}]}]', 'marker 1 size_m -0.1 must be a positive length'),
+    ('maps: [{name: m, markers: [{id: 1, size_m: 0.1, xyz: [.nan, 0, 0]}]}]', 'xyz and rpy_deg must be three finite'),
+    ('maps: [{name: m, markers: [{id: 1, size_m: 0.1, xyz: [0, 0]}]}]', 'xyz and rpy_deg must be three finite'),
+    ("maps: [{name: 'bad name!', markers: [{id: 1, size_m: 0.1}]}]",
+     "target name 'bad name!' cannot be part of a topic"),
+    ("pairs: [{name: 'a b/../c', from: x, to: y}]", r"target name 'a b/../c' cannot be part of a topic"),
 ])
 def test_bad_maps_are_refused(tmp_path, text, message):
     path = tmp_path / 'map.yaml'

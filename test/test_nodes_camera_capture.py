@@ -197,6 +197,11 @@ def test_missing_calibration_then_set_camera_info_writes_yaml(graph, tmp_path):
     spin_until(executor, future.done)
     assert not future.result().success and 'distortion_model' in future.result().status_message
     np.testing.assert_allclose(load_camera_yaml(cal_path).K, calibration().K)
+    # A calibration of another size would replace the good one with one the stream cannot use.
+    future = client.call_async(SetCameraInfo.Request(camera_info=model_to_camera_info(calibration((640, 480)))))
+    spin_until(executor, future.done)
+    assert not future.result().success and 'but the stream is' in future.result().status_message
+    np.testing.assert_allclose(load_camera_yaml(cal_path).K, calibration().K)
 
 
 @pytest.mark.parametrize('content, url, reason', [

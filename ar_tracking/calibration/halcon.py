@@ -13,8 +13,13 @@ from scipy.optimize import least_squares
 from ar_tracking.calibration import CalibrationError
 from ar_tracking.camera.model import CameraModel, distort_plumb_bob
 
-# Fit samples: a grid this many px apart, plus every border pixel row/column end.
+# Fit samples: a grid this many px apart, plus every border pixel row/column end; the step grows on an image so
+# large that the grid would pass MAX_SAMPLES (a 2000 x 2000 px image at 4 px), which the fit's Jacobian
+# (18 numbers a sample) must hold in memory.
 GRID_STEP_PX = 4
+MAX_SAMPLES = 250_000
+# The plumb_bob fit has 9 unknowns; an image this small (px a side) already gives it 16 samples.
+MIN_SIZE_PX = 8
 
 
 @dataclass(frozen=True)
@@ -32,10 +37,15 @@ class HalconDivision:
         for name in ('focus_m', 'sx_m', 'sy_m'):
             if not getattr(self, name) > 0:
                 raise CalibrationError(f'HALCON {name} = {getattr(self, name)} is not positive')
-        if self.width <= 0 or self.height <= 0:
-            raise CalibrationError(f'HALCON image size {self.width}x{self.height} is not positive')
+        if not np.all(np.isfinite([self.focus_m, self.sx_m, self.sy_m])):
+            raise CalibrationError('HALCON focus, sx and sy must be finite')
+        if self.width < MIN_SIZE_PX or self.height < MIN_SIZE_PX:
+            raise CalibrationError(f'HALCON image size {self.width}x{self.height} is smaller than '
+                                   f'{MIN_SIZE_PX}x{MIN_SIZE_PX} px')
         if not np.isfinite(self.kappa_per_m2):
             raise CalibrationError('HALCON kappa is not finite')
+        if not (np.isfinite(self.cx_px) and np.isfinite(self.cy_px)):
+            raise CalibrationError(f'HALCON principal point ({self.cx_px}, {self.cy_px}) is not finite')
 
     def pixels_to_unit_plane(self, pixels: np.ndarray) -> np.ndarray:
         """Distorted pixels (column, row) to undistorted unit-plane (x, y)."""
@@ -50,8 +60,9 @@ class HalconDivision:
         return np.column_stack([u / denom, v / denom]) / self.focus_m
 
 
-def image_samples(width: int, height: int, step: int = GRID_STEP_PX) -> np.ndarray:
-    """Pixels covering the whole image, corners and borders included."""
+def image_samples(width: int, height: int, step: int = GRID_STEP_PX, max_samples: int = MAX_SAMPLES) -> np.ndarray:
+    """Pixels covering the whole image, corners and borders included, at most about ``max_samples``."""
+    step = max(step, int(np.ceil(np.sqrt(width * height / max_samples))))
     us = np.unique(np.append(np.arange(0, width, step), width - 1))
     vs = np.unique(np.append(np.arange(0, height, step), height - 1))
     grid = np.stack(np.meshgrid(us, vs), axis=-1).reshape(-1, 2)

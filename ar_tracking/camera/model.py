@@ -14,6 +14,9 @@ import yaml
 from ar_tracking.errors import ArTrackingError, read_yaml
 
 DISTORTION_MODELS = ('plumb_bob', 'rational_polynomial', 'equidistant')
+# Coefficient counts each model accepts (ROS's; OpenCV reads 4, 5, 8, 12 or 14 for the pinhole models and fails
+# inside undistortPoints or initUndistortRectifyMap on any other).
+DISTORTION_SIZES = {'plumb_bob': (5,), 'rational_polynomial': (8, 12, 14), 'equidistant': (4,)}
 
 
 class CameraModelError(ArTrackingError):
@@ -95,8 +98,10 @@ class CameraModel:
         if self.distortion_model not in DISTORTION_MODELS:
             raise CameraModelError(
                 f'camera {self.camera_name!r}: distortion model {self.distortion_model!r} is not one of {DISTORTION_MODELS}')
-        if self.distortion_model == 'equidistant' and self.D.size != 4:
-            raise CameraModelError(f'camera {self.camera_name!r}: equidistant needs 4 coefficients, got {self.D.size}')
+        sizes = DISTORTION_SIZES[self.distortion_model]
+        if self.D.size not in sizes:
+            raise CameraModelError(f'camera {self.camera_name!r}: {self.distortion_model} needs '
+                                   f'{" or ".join(map(str, sizes))} coefficients, got {self.D.size}')
         return self
 
     def project(self, points_camera: np.ndarray) -> np.ndarray:

@@ -10,6 +10,7 @@ from ar_tracking.calibration import CalibrationError
 from ar_tracking.calibration.patterns import PATTERNS, BoardSpec, detect
 from ar_tracking.calibration.zhang import calibrate, select_views
 from ar_tracking.camera.model import save_camera_yaml
+from ar_tracking.cli.main import png_path
 
 
 def add_arguments(parser):
@@ -28,7 +29,8 @@ def add_arguments(parser):
     parser.add_argument('--max-blur', type=float, default=5.0,
                         help='reject views whose edge width exceeds this many px (default %(default)s)')
     parser.add_argument('--camera-name', default='camera')
-    parser.add_argument('--plot', help='PNG of the features used (coverage) and the per-view RMS')
+    parser.add_argument('--plot', type=png_path, metavar='PNG',
+                        help='PNG of the features used (coverage) and the per-view RMS')
     parser.add_argument('--out', required=True, help='ROS calibration YAML to write')
     parser.add_argument('--json', action='store_true', help='print the report as one JSON document')
 

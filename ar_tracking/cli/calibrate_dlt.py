@@ -1,4 +1,5 @@
 """`ar-tracking calibrate dlt`: 11-parameter DLT from >= 6 non-coplanar 3D-2D points, decomposed."""
+import argparse
 import csv
 import sys
 
@@ -15,17 +16,27 @@ def add_arguments(parser):
     parser.add_argument('--points', required=True, help='CSV with columns X,Y,Z,u,v (world units, px); header optional')
     parser.add_argument('--refine', action='store_true',
                         help='nonlinear refinement of all parameters plus radial distortion k1, k2')
-    parser.add_argument('--width', type=int, help='image width in px (default: 2 u0, rounded)')
-    parser.add_argument('--height', type=int, help='image height in px (default: 2 v0, rounded)')
+    parser.add_argument('--width', type=_pixels, help='image width in px (default: 2 u0, rounded)')
+    parser.add_argument('--height', type=_pixels, help='image height in px (default: 2 v0, rounded)')
     parser.add_argument('--camera-name', default='camera')
     parser.add_argument('--out', required=True, help='ROS calibration YAML to write')
     parser.add_argument('--json', action='store_true', help='print the result as one JSON document')
 
 
+def _pixels(text: str) -> int:
+    value = int(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f'{text} is not a positive number of pixels')
+    return value
+
+
 def read_points(path):
     """(N, 3) world points and (N, 2) pixels from the CSV."""
-    with open(path, newline='') as handle:
-        rows = [r for r in csv.reader(handle) if r and not r[0].lstrip().startswith('#')]
+    try:
+        with open(path, newline='') as handle:
+            rows = [r for r in csv.reader(handle) if r and not r[0].lstrip().startswith('#')]
+    except UnicodeDecodeError:
+        raise CalibrationError(f'{path}: not a text file, so not CSV with columns {",".join(COLUMNS)}') from None
     if rows and [c.strip() for c in rows[0]] == list(COLUMNS):
         rows = rows[1:]
     try:

@@ -6,6 +6,7 @@ import numpy as np
 from ar_tracking.calibration import CalibrationError
 from ar_tracking.calibration.hil import evaluate, fit_hil, plot_cdf
 from ar_tracking.camera.model import load_camera_yaml
+from ar_tracking.cli.main import png_path
 
 COLUMNS = ('screen_u', 'screen_v', 'camera_u', 'camera_v')
 
@@ -18,22 +19,29 @@ def add_arguments(parser):
                         help='screen intrinsics through the collimator (focal length in screen pixels), ROS YAML')
     parser.add_argument('--degree', type=int, default=3, help='total polynomial degree (default %(default)s)')
     parser.add_argument('--test-pairs', help='unseen dots (same CSV format) to report the error on')
-    parser.add_argument('--plot', help='PNG of the angular-error CDF against the camera and screen IFoV')
+    parser.add_argument('--plot', type=png_path, metavar='PNG',
+                        help='PNG of the angular-error CDF against the camera and screen IFoV')
     parser.add_argument('--out', required=True, help='HIL model YAML to write (read by camera_capture)')
     parser.add_argument('--json', action='store_true', help='print the report as one JSON document')
 
 
 def read_pairs(path):
     """(screen_px, camera_px) from a CSV with a header; other columns (e.g. pattern) are ignored."""
-    with open(path, newline='') as handle:
-        reader = csv.DictReader(handle)
-        missing = [c for c in COLUMNS if c not in (reader.fieldnames or [])]
-        if missing:
-            raise CalibrationError(f'{path}: missing column(s) {",".join(missing)} (header: {reader.fieldnames})')
-        try:
-            values = np.array([[float(row[c]) for c in COLUMNS] for row in reader], dtype=float).reshape(-1, 4)
-        except (TypeError, ValueError) as exc:
-            raise CalibrationError(f'{path}: non-numeric dot coordinates ({exc})') from exc
+    try:
+        with open(path, newline='') as handle:
+            reader = csv.DictReader(handle)
+            header, rows = reader.fieldnames or [], list(reader)
+    except UnicodeDecodeError:
+        raise CalibrationError(f'{path}: not a text file, so not CSV with columns {",".join(COLUMNS)}') from None
+    missing = [c for c in COLUMNS if c not in header]
+    if missing:
+        raise CalibrationError(f'{path}: missing column(s) {",".join(missing)} (header: {header})')
+    try:
+        values = np.array([[float(row[c]) for c in COLUMNS] for row in rows], dtype=float).reshape(-1, 4)
+    except (TypeError, ValueError) as exc:
+        raise CalibrationError(f'{path}: non-numeric dot coordinates ({exc})') from exc
+    if not np.all(np.isfinite(values)):
+        raise CalibrationError(f'{path}: dot coordinates must be finite numbers (no nan or inf)')
     return values[:, :2], values[:, 2:]
 
 

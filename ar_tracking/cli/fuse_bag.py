@@ -11,7 +11,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ar_tracking.bag import open_bag
-from ar_tracking.cli.main import print_json
+from ar_tracking.cli.main import png_path, print_json
 from ar_tracking.errors import ArTrackingError
 from ar_tracking.fusion.engine import FusionEngine
 from ar_tracking.fusion.feed import FusionFeeder
@@ -81,7 +81,8 @@ def fuse_bag(path, params: dict, progress: bool = True, collect_gps_topic: str =
 def add_arguments(parser) -> None:
     parser.add_argument('bag', help='bag: rosbag2 folder, .db3/.mcap file or ROS 1 .bag')
     parser.add_argument('--params', required=True, help='ROS 2 params file with a "fusion:" section')
-    parser.add_argument('--plot', metavar='PNG', help='write the fused trajectory (and GPS, if any) here')
+    parser.add_argument('--plot', type=png_path, metavar='PNG',
+                        help='write the fused trajectory (and GPS, if any) here')
     parser.add_argument('--json', action='store_true', help='print one JSON document on stdout')
 
 

@@ -85,6 +85,14 @@ def main(argv=None) -> int:
         return 141
 
 
+def png_path(text: str) -> str:
+    """An argparse type for a --plot file: matplotlib picks the format from the name, and the plots are PNG."""
+    from pathlib import Path
+    if Path(text).is_dir() or Path(text).suffix.lower() != '.png':
+        raise argparse.ArgumentTypeError(f'{text}: give the name of a .png file to write')
+    return text
+
+
 def print_json(document) -> None:
     """The one JSON document a --json run prints on stdout."""
     json.dump(document, sys.stdout, indent=2, allow_nan=False)

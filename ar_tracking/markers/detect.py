@@ -240,6 +240,10 @@ class AprilTagBackend:
 
     def detect(self, gray: np.ndarray, geometry=None) -> list[Detection]:
         """``geometry`` is not needed: AprilTag refines its own corners."""
+        # pupil_apriltags segfaults on an image under 3 px a side; none under 8 px holds a tag anyway (the
+        # smallest, tag16h5, is 8 modules across with its white border).
+        if min(gray.shape[:2]) < 8:
+            return []
         found = self._detector.detect(np.ascontiguousarray(gray))
         return [Detection(marker_id=int(d.tag_id), corners_px=apriltag_to_opencv_corners(d.corners),
                           margin=float(d.decision_margin), hamming=int(d.hamming))

@@ -89,8 +89,10 @@ def load_custom_dictionary(path) -> MarkerDictionary:
     if not isinstance(bits, int) or bits < 2:
         raise MarkerConfigError(f'{path}: marker_size_bits must be an integer >= 2, got {bits!r}')
     border = data.get('border_bits', 1)
-    if not isinstance(border, int) or border < 1:
-        raise MarkerConfigError(f'{path}: border_bits must be an integer >= 1, got {border!r}')
+    # A border wider than the code is no printable marker, and the detector allocates for its square.
+    if not isinstance(border, int) or not 1 <= border <= bits:
+        raise MarkerConfigError(f'{path}: border_bits must be an integer from 1 to marker_size_bits ({bits}), '
+                                f'got {border!r}')
     grids, ids = [], []
     for marker_id, rows in data['markers'].items():
         if not isinstance(marker_id, int) or marker_id < 0:
@@ -108,6 +110,12 @@ def load_custom_dictionary(path) -> MarkerDictionary:
     correction = data.get('max_correction_bits', 0)
     if not isinstance(correction, int) or correction < 0:
         raise MarkerConfigError(f'{path}: max_correction_bits must be a non-negative integer')
+    distance = _smallest_distance(grids)
+    if correction > (distance - 1) // 2:
+        # Beyond that a read-out lies as near one code as another, and every textured square reads as some id.
+        raise MarkerConfigError(f'{path}: max_correction_bits {correction} is more than these codes can correct: '
+                                f'the nearest two (rotations included) differ in {distance} bits, so at most '
+                                f'{(distance - 1) // 2}')
     bytes_list = np.concatenate([cv2.aruco.Dictionary.getByteListFromBits(g) for g in grids], axis=0)
     cv_dict = cv2.aruco.Dictionary(bytes_list, bits, correction)
     return MarkerDictionary(name=str(data.get('name', path.stem)), cv_dictionary=cv_dict,
@@ -124,6 +132,16 @@ def _check_distinct(path, ids, grids) -> None:
                 raise MarkerConfigError(f'{path}: markers {seen[key]} and {marker_id} have the same code '
                                         f'(rotated by {90 * k} deg)')
         seen[grid.tobytes()] = marker_id
+
+
+def _smallest_distance(grids) -> int:
+    """The fewest bits in which a code differs from another code or from itself turned by 90, 180 or 270 deg."""
+    smallest = grids[0].size
+    for i, grid in enumerate(grids):
+        for j, other in enumerate(grids[i:], start=i):
+            for k in range(1 if i == j else 0, 4):
+                smallest = min(smallest, int(np.count_nonzero(grid != np.rot90(other, k))))
+    return smallest
 
 
 def resolve_dictionary(name_or_path: str) -> MarkerDictionary:

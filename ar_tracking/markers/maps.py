@@ -19,6 +19,7 @@ YAML (``params/markers/example_map.yaml``)::
     tools:                              # active while their target is seen
       - {name: pointer, target: marker_5, hold_frames: 2}
 """
+import re
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -95,6 +96,7 @@ def _from_opencv_board(name: str, board, kind: str, dictionary: MarkerDictionary
 def grid_board(name: str, dictionary: MarkerDictionary, cols: int, rows: int, marker_size_m: float,
                separation_m: float, first_id: int = 0):
     """A cv2.aruco.GridBoard and its map (ids first_id ... first_id + cols*rows - 1)."""
+    _check_board(name, 'grid_board', (cols, rows), 1, {'marker_size_m': marker_size_m}, {'separation_m': separation_m})
     ids = np.arange(cols * rows, dtype=np.int32) + first_id
     _check_ids_in_dictionary(name, ids, dictionary)
     board = cv2.aruco.GridBoard((cols, rows), marker_size_m, separation_m, dictionary.cv_dictionary,
@@ -105,6 +107,7 @@ def grid_board(name: str, dictionary: MarkerDictionary, cols: int, rows: int, ma
 def charuco_board(name: str, dictionary: MarkerDictionary, squares_x: int, squares_y: int, square_m: float,
                   marker_m: float, first_id: int = 0):
     """A cv2.aruco.CharucoBoard and the map of its markers."""
+    _check_board(name, 'charuco_board', (squares_x, squares_y), 2, {'square_m': square_m, 'marker_m': marker_m}, {})
     if marker_m >= square_m:
         raise MarkerConfigError(f'charuco board {name!r}: marker_m {marker_m} must be smaller than square_m {square_m}')
     count = (squares_x * squares_y) // 2
@@ -113,6 +116,19 @@ def charuco_board(name: str, dictionary: MarkerDictionary, squares_x: int, squar
     board = cv2.aruco.CharucoBoard((squares_x, squares_y), square_m, marker_m, dictionary.cv_dictionary,
                                    np.array([dictionary.ids.index(i) for i in ids], np.int32))
     return board, _from_opencv_board(name, board, 'charuco_board', dictionary)
+
+
+def _check_board(name, kind: str, counts, least: int, positive: dict, non_negative: dict) -> None:
+    """The board's counts are integers of at least ``least`` and its sizes finite, as cv2.aruco needs (it
+    fails with a SystemError otherwise)."""
+    if not all(isinstance(c, (int, np.integer)) and c >= least for c in counts):
+        raise MarkerConfigError(f'{kind} {name!r}: the counts {list(counts)} must be integers of at least {least}')
+    for key, value in positive.items():
+        if not (np.isfinite(value) and value > 0):
+            raise MarkerConfigError(f'{kind} {name!r}: {key} {value} must be a positive length, m')
+    for key, value in non_negative.items():
+        if not (np.isfinite(value) and value >= 0):
+            raise MarkerConfigError(f'{kind} {name!r}: {key} {value} must be zero or a positive length, m')
 
 
 def _check_ids_in_dictionary(name, ids, dictionary: MarkerDictionary) -> None:
@@ -179,21 +195,41 @@ def load_targets_yaml(path, dictionary: MarkerDictionary) -> TargetsConfig:
                 board, marker_map = charuco_board(name, dictionary, **entry['charuco_board'])
                 config.boards[name] = board
             else:
-                marker_map = map_from_poses(name, [
-                    (int(m['id']), float(m['size_m']),
-                     make_transform(matrix_from_rpy(*np.radians(m.get('rpy_deg', [0, 0, 0]))), m.get('xyz', [0, 0, 0])))
-                    for m in entry['markers']])
+                marker_map = map_from_poses(name, [_marker_in_map(name, m) for m in entry['markers']])
             check_no_overlap(marker_map)
             _check_ids_in_dictionary(name, marker_map.ids, dictionary)
             config.maps.append(marker_map)
         config.pairs = [PairConfig(str(p['name']), str(p['from']), str(p['to'])) for p in data.get('pairs', []) or []]
         config.tools = [ToolConfig(str(t['name']), str(t['target']), int(t.get('hold_frames', 0)))
                         for t in data.get('tools', []) or []]
+    except MarkerConfigError as exc:
+        raise MarkerConfigError(f'{path}: {exc}') from exc
     except (KeyError, TypeError, ValueError) as exc:
         raise MarkerConfigError(f'{path}: malformed entry ({type(exc).__name__}: {exc}); see the format in '
                                 'ar_tracking/markers/maps.py') from exc
     _check_unique(path, config)
+    for target in config.maps + config.pairs + config.tools:
+        if not _TOPIC_TOKEN.fullmatch(target.name):
+            raise MarkerConfigError(f'{path}: target name {target.name!r} cannot be part of a topic name (letters, '
+                                    'digits and _, starting with a letter)')
     return config
+
+
+# A target's name is a topic's last token (markers/<name>/pose, markers/tools/<name>/distance).
+_TOPIC_TOKEN = re.compile(r'[A-Za-z][A-Za-z0-9_]*')
+
+
+def _marker_in_map(map_name: str, entry: dict) -> tuple:
+    """(id, size_m, T_map_marker) of one marker of a map, its size positive and its pose finite."""
+    size_m = float(entry['size_m'])
+    xyz = np.asarray(entry.get('xyz', [0, 0, 0]), float)
+    rpy_deg = np.asarray(entry.get('rpy_deg', [0, 0, 0]), float)
+    if not (np.isfinite(size_m) and size_m > 0):
+        raise MarkerConfigError(f'map {map_name!r}: marker {entry["id"]} size_m {size_m} must be a positive length, m')
+    if xyz.shape != (3,) or rpy_deg.shape != (3,) or not (np.all(np.isfinite(xyz)) and np.all(np.isfinite(rpy_deg))):
+        raise MarkerConfigError(f'map {map_name!r}: marker {entry["id"]} xyz and rpy_deg must be three finite '
+                                'numbers each')
+    return int(entry['id']), size_m, make_transform(matrix_from_rpy(*np.radians(rpy_deg)), xyz)
 
 
 def _check_unique(path, config: TargetsConfig) -> None:

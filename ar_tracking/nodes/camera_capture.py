@@ -170,6 +170,11 @@ class CameraCaptureNode(DiagnosedNode):
             if self.calibration_path is None:
                 raise self._url_error
             model = camera_info_to_model(request.camera_info).validate()
+            stream = self._stream_model
+            if stream is not None and (model.width, model.height) != (stream.width, stream.height):
+                # Written, it would replace a good calibration with one the stream cannot use.
+                raise CameraModelError(f'camera_info is for {model.width}x{model.height} but the stream is '
+                                       f'{stream.width}x{stream.height}')
             model.camera_name = self.camera_name
             self.calibration_path.parent.mkdir(parents=True, exist_ok=True)
             save_camera_yaml(model, self.calibration_path)
