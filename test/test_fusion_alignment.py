@@ -178,3 +178,12 @@ def test_the_course_chain_gives_the_imu_in_the_camera():
     # A point of the IMU frame seen from the camera, the long way round through the world.
     expected = transform_points(invert_transform(T_WC), transform_points(T_WT, transform_points(T_TI, p_imu)))
     np.testing.assert_allclose(transform_points(T_CI, p_imu), expected, atol=1e-12)
+
+
+@pytest.mark.parametrize('segment_s, threshold_deg', [(0.0, 5.0), (-5.0, 5.0), (float('nan'), 5.0), (60.0, float('nan'))])
+def test_heading_drift_refuses_a_segment_that_never_advances(segment_s, threshold_deg):
+    """A segment of 0 s or less looped for ever; NaN gave no segments and no drift."""
+    t = np.arange(0.0, 120.0, 1.0)
+    p = np.column_stack([t, np.zeros_like(t), np.zeros_like(t)])
+    with pytest.raises(FusionInputError, match='segment_s .* must be positive and threshold_deg .* finite'):
+        heading_drift(t, p, p, segment_s=segment_s, threshold_deg=threshold_deg)

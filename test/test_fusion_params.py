@@ -37,6 +37,17 @@ BAD = {
     'history not below reset': ({'history_s': 5.0, 'reset_jump_s': 2.0}, 'history_s'),
     'unknown output frame': ({'output_frame': 'map'}, 'output_frame'),
     'target poses per topic': ({'vision_topics': ['/a', '/b'], 'vision_target_poses': [0.0] * 7}, '7 numbers'),
+    # What the node's descriptors refuse, and fuse-bag ran with (or died of) before.
+    'gate out of range': ({'gate_probability': 0.0}, r'gate_probability = 0.0 is out of range 0.5..1'),
+    'gate above one': ({'gate_probability': 1.5}, 'is out of range 0.5..1'),
+    'infinite noise': ({'gyro_noise': float('inf')}, 'gyro_noise = inf must be a finite number'),
+    'string for a bool': ({'use_imu_orientation': 'false'}, "use_imu_orientation = 'false' must be true or false"),
+    'string for a number': ({'imu_rate_hz': 'fast'}, "imu_rate_hz = 'fast' must be a finite number"),
+    'list for a number': ({'imu_rate_hz': [1, 2]}, 'must be a finite number'),
+    'null for a number': ({'imu_rate_hz': None}, 'must be a finite number'),
+    'strings for numbers': ({'initial_position': ['a', 'b', 'c']}, 'must be a list of numbers'),
+    'number for topics': ({'vision_topics': 5}, 'vision_topics = 5 must be a list of strings'),
+    'number for a topic': ({'gps_topic': 5}, 'gps_topic = 5 must be a string'),
 }
 
 

@@ -134,3 +134,11 @@ def test_cli_reports_bad_scenario_in_one_line_and_writes_nothing(scenario_file, 
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and 'objects[0].dictionary' in err[0] and 'DICT_NOPE' in err[0]
     assert not (tmp_path / 'bag').exists()
+
+
+@pytest.mark.parametrize('preview', ['{tmp}', '{tmp}/p.xyz', '{tmp}/no-such-folder/p.png'])
+def test_cli_refuses_a_preview_it_cannot_write_before_writing_the_bag(scenario_file, tmp_path, capsys, preview):
+    path = preview.format(tmp=tmp_path)
+    assert main(['simulate', str(scenario_file), '--out', str(tmp_path / 'bag'), '--quiet', '--preview', path]) == 2
+    assert 'cannot write the preview there' in capsys.readouterr().err
+    assert not (tmp_path / 'bag').exists()

@@ -7,7 +7,7 @@ from contextlib import contextmanager
 from tqdm import tqdm
 
 from ar_tracking.bag.playback import parse_rate, parse_remaps
-from ar_tracking.cli.main import print_json
+from ar_tracking.cli.main import number, print_json
 
 DEFAULT_CLOCK_HZ = 40.0
 
@@ -18,18 +18,18 @@ def add_arguments(parser) -> None:
                         help="speed factor of recorded time, or 'max': as fast as the subscribers take the "
                              'messages, none dropped (default 1.0)')
     parser.add_argument('--loop', action='store_true', help='start again at the end, until Ctrl-C')
-    parser.add_argument('--start-offset', type=float, default=0.0, metavar='S', help='skip the first S seconds')
-    parser.add_argument('--duration', type=float, default=None, metavar='S', help='play only S seconds (bag time)')
+    parser.add_argument('--start-offset', type=number(0), default=0.0, metavar='S', help='skip the first S seconds')
+    parser.add_argument('--duration', type=number(0, low_open=True), default=None, metavar='S', help='play only S seconds (bag time)')
     parser.add_argument('--topics', nargs='+', default=[], metavar='TOPIC', help='topics to play (wildcards allowed)')
     parser.add_argument('--exclude', nargs='+', default=[], metavar='TOPIC', help='topics not to play')
     parser.add_argument('--remap', action='extend', nargs='+', default=[], metavar='FROM:=TO',
                         help='publish topic FROM as TO')
-    parser.add_argument('--clock', type=float, nargs='?', const=DEFAULT_CLOCK_HZ, default=0.0, metavar='HZ',
+    parser.add_argument('--clock', type=number(0, 1000), nargs='?', const=DEFAULT_CLOCK_HZ, default=0.0, metavar='HZ',
                         help=f'publish rosgraph_msgs/Clock on /clock (default {DEFAULT_CLOCK_HZ:g} Hz) for use_sim_time')
     parser.add_argument('--qos-profile-overrides-path', default='', metavar='YAML',
                         help='per-topic QoS overrides: {topic: {reliability: best_effort, durability: '
                              'transient_local, depth: 5}}')
-    parser.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='S',
+    parser.add_argument('--wait-for-subscribers', type=number(0), default=0.0, metavar='S',
                         help='wait up to S seconds until every played topic has a subscriber')
     parser.add_argument('--start-paused', action='store_true', help='start paused (space resumes)')
     parser.add_argument('--json', action='store_true', help='print a JSON summary of what was published')

@@ -11,7 +11,7 @@ from tqdm import tqdm
 
 from ar_tracking.bag import open_bag
 from ar_tracking.calibration.patterns import PATTERNS, BoardSpec, detect
-from ar_tracking.cli.main import print_json
+from ar_tracking.cli.main import number, print_json
 from ar_tracking.evaluation.bag_trajectory import read_bag_trajectory
 from ar_tracking.evaluation.extrinsic import BoardView, ExtrinsicError, calibrate_mocap_extrinsic
 from ar_tracking.evaluation.interpolate import interpolate_at
@@ -31,14 +31,14 @@ def add_arguments(parser) -> None:
                         help='CameraInfo topic giving the intrinsics (default %(default)s)')
     parser.add_argument('--board-topic', required=True, help="pose topic of the board's mocap body")
     parser.add_argument('--pattern', choices=PATTERNS, default='chessboard')
-    parser.add_argument('--cols', type=int, required=True, help='inner corners (chessboard) / squares (charuco) across')
-    parser.add_argument('--rows', type=int, required=True, help='the same, down')
-    parser.add_argument('--square', type=float, required=True, help='square side, metres')
-    parser.add_argument('--marker', type=float, help='ChArUco marker side, metres')
+    parser.add_argument('--cols', type=number(1, integer=True), required=True, help='inner corners (chessboard) / squares (charuco) across')
+    parser.add_argument('--rows', type=number(1, integer=True), required=True, help='the same, down')
+    parser.add_argument('--square', type=number(0, low_open=True), required=True, help='square side, metres')
+    parser.add_argument('--marker', type=number(0, low_open=True), help='ChArUco marker side, metres')
     parser.add_argument('--dictionary', default='DICT_5X5_100')
-    parser.add_argument('--max-gap', type=float, default=0.05,
+    parser.add_argument('--max-gap', type=number(0, low_open=True), default=0.05,
                         help='largest mocap gap (s) an image stamp may be interpolated across (default %(default)s)')
-    parser.add_argument('--initial', type=float, nargs=6, metavar=('X', 'Y', 'Z', 'ROLL', 'PITCH', 'YAW'),
+    parser.add_argument('--initial', type=number(), nargs=6, metavar=('X', 'Y', 'Z', 'ROLL', 'PITCH', 'YAW'),
                         help='rough camera pose in the mocap frame (m, degrees) to start from, board at the '
                              'body origin; default: the closed-form hand-eye start')
     parser.add_argument('--json', action='store_true', help='print the report as one JSON document')

@@ -9,7 +9,7 @@ segment: a spread above ``--drift-threshold-deg`` is reported as heading drift.
 import numpy as np
 
 from ar_tracking.cli.fuse_bag import fuse_bag
-from ar_tracking.cli.main import png_path, print_json
+from ar_tracking.cli.main import number, png_path, print_json
 from ar_tracking.errors import ArTrackingError
 from ar_tracking.fusion.alignment import align_gps, heading_drift
 from ar_tracking.fusion.gps import Datum, check_fix
@@ -23,9 +23,9 @@ def add_arguments(parser) -> None:
     parser.add_argument('--full-rotation', action='store_true', help='fit a 3D rotation, not only a yaw')
     parser.add_argument('--first-point-relative', action='store_true',
                         help="the course's form: positions relative to the first pair instead of centred sets")
-    parser.add_argument('--inlier-threshold', type=float, default=5.0, help='RANSAC inlier distance, m (default 5)')
-    parser.add_argument('--segment-s', type=float, default=60.0, help='segment length of the drift check (default 60)')
-    parser.add_argument('--drift-threshold-deg', type=float, default=5.0,
+    parser.add_argument('--inlier-threshold', type=number(0, low_open=True), default=5.0, help='RANSAC inlier distance, m (default 5)')
+    parser.add_argument('--segment-s', type=number(0, low_open=True), default=60.0, help='segment length of the drift check (default 60)')
+    parser.add_argument('--drift-threshold-deg', type=number(0, low_open=True), default=5.0,
                         help='segment yaw spread reported as heading drift (default 5)')
     parser.add_argument('--plot', type=png_path, metavar='PNG', help='write aligned GPS and the world trajectory here')
     parser.add_argument('--json', action='store_true', help='print one JSON document on stdout')

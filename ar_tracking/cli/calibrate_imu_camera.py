@@ -13,7 +13,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ar_tracking.bag import open_bag
-from ar_tracking.cli.main import print_json
+from ar_tracking.cli.main import number, print_json
 from ar_tracking.errors import ArTrackingError
 from ar_tracking.fusion.alignment import align_imu_camera, gyro_rotations
 from ar_tracking.fusion.imu_ekf import ImuEkf, ImuEkfConfig
@@ -33,9 +33,9 @@ def add_arguments(parser) -> None:
                              'in a fixed frame (see --convention)')
     parser.add_argument('--convention', choices=('target-in-camera', 'camera-in-world'), default='target-in-camera',
                         help='what the pose topic gives (default target-in-camera, as the trackers publish)')
-    parser.add_argument('--step-s', type=float, default=0.3,
+    parser.add_argument('--step-s', type=number(0, low_open=True), default=0.3,
                         help='time between the two poses of a relative rotation, s (default 0.3)')
-    parser.add_argument('--rate-hz', type=float, default=200.0, help='configured IMU rate (default 200)')
+    parser.add_argument('--rate-hz', type=number(0, low_open=True), default=200.0, help='configured IMU rate (default 200)')
     parser.add_argument('--json', action='store_true', help='print one JSON document on stdout')
 
 

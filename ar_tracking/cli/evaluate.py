@@ -1,7 +1,7 @@
 """`ar-tracking evaluate`: ATE/RPE of an estimate against truth (TUM, EuRoC or bag topics)."""
 import sys
 
-from ar_tracking.cli.main import print_json
+from ar_tracking.cli.main import number, print_json
 from ar_tracking.evaluation.metrics import evaluate
 from ar_tracking.evaluation.trajectory import TrajectoryError, read_euroc, read_tum
 
@@ -15,12 +15,12 @@ def add_arguments(parser) -> None:
     parser.add_argument('--estimate-topic', help='pose topic of the estimate bag')
     parser.add_argument('--truth-topic', help='pose topic of the truth bag')
     parser.add_argument('--align', choices=('none', 'se3', 'sim3'), default='se3')
-    parser.add_argument('--max-dt', type=float, default=0.01, help='association window in seconds (default 0.01)')
+    parser.add_argument('--max-dt', type=number(0, low_open=True), default=0.01, help='association window in seconds (default 0.01)')
     parser.add_argument('--interpolate', action='store_true',
                         help='interpolate truth at the estimate stamps (truth gaps over --max-dt are excluded)')
-    parser.add_argument('--rpe-delta', type=float, default=1.0, help='RPE pair spacing (default 1)')
+    parser.add_argument('--rpe-delta', type=number(0, low_open=True), default=1.0, help='RPE pair spacing (default 1)')
     parser.add_argument('--rpe-unit', choices=('frames', 's', 'm'), default='frames')
-    parser.add_argument('--min-score', type=float, help='also report errors over poses with score >= this (TUM 9th column)')
+    parser.add_argument('--min-score', type=number(0, 1), help='also report errors over poses with score >= this (TUM 9th column)')
     parser.add_argument('--plots', metavar='DIR', help='write PNG plots here')
     parser.add_argument('--json', action='store_true', help='print one JSON document on stdout')
 

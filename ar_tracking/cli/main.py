@@ -7,6 +7,7 @@ for OpenCV, trimesh and rclpy start-up it does not use. Each module provides
 import argparse
 import importlib
 import json
+import math
 import sys
 
 from ar_tracking.errors import ArTrackingError
@@ -83,6 +84,23 @@ def main(argv=None) -> int:
         # `ar-tracking ... | head` closed stdout: not an error of ours, and nothing more to say.
         sys.stderr.close()
         return 141
+
+
+def number(low: float = -math.inf, high: float = math.inf, *, low_open: bool = False, integer: bool = False):
+    """An argparse type: a finite number from ``low`` to ``high`` (``low`` itself excluded with ``low_open``),
+    an integer with ``integer``. NaN would pass every comparison a core makes, and run on to a traceback."""
+    interval = (f'{"(" if low_open or low == -math.inf else "["}{low:g}, {high:g}'
+                f'{")" if high == math.inf else "]"}')
+
+    def parse(text: str):
+        try:
+            value = int(text) if integer else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f'{text} is not {"an integer" if integer else "a number"}') from None
+        if not (math.isfinite(value) and (low < value if low_open else low <= value) and value <= high):
+            raise argparse.ArgumentTypeError(f'{text} is not in {interval}')
+        return value
+    return parse
 
 
 def png_path(text: str) -> str:

@@ -1,13 +1,14 @@
 """`ar-tracking simulate SCENARIO.yaml --out BAG`: render a scenario into a rosbag2 bag with exact truth."""
 from pathlib import Path
 
+from ar_tracking.cli.main import number
 from ar_tracking.errors import ArTrackingError
 
 
 def add_arguments(parser):
     parser.add_argument('scenario', type=Path, help='scenario YAML (see bags/scenarios/)')
     parser.add_argument('--out', type=Path, required=True, help='bag folder to create (must not exist)')
-    parser.add_argument('--seed', type=int, default=None, help="noise seed (default: the scenario's seed)")
+    parser.add_argument('--seed', type=number(0, integer=True), default=None, help="noise seed (default: the scenario's seed)")
     parser.add_argument('--storage', choices=('sqlite3', 'mcap'), default='sqlite3')
     parser.add_argument('--compressed', action='store_true',
                         help='write JPEG CompressedImage on /camera/image_raw/compressed instead of raw Image')
@@ -23,6 +24,12 @@ def run(args) -> int:
     from ar_tracking.sim.scenario import Scenario
     if args.out.exists():
         raise ArTrackingError(f'{args.out} exists already; choose a new --out')
+    if args.preview is not None:
+        import cv2
+        # Checked before the bag is written: a preview that cannot be written must not leave a bag behind.
+        if args.preview.is_dir() or not args.preview.parent.is_dir() or not cv2.haveImageWriter(str(args.preview)):
+            raise ArTrackingError(f'{args.preview}: cannot write the preview there (an image file, e.g. .png, in '
+                                  'an existing folder)')
     scenario = Scenario.from_yaml(args.scenario)
     counts = write_bag(scenario, args.out, seed=args.seed, storage=args.storage, compressed=args.compressed,
                        progress=not args.quiet)

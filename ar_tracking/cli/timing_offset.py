@@ -1,5 +1,5 @@
 """`ar-tracking timing-offset BAG`: time offset between a truth and an estimate pose topic."""
-from ar_tracking.cli.main import print_json
+from ar_tracking.cli.main import number, print_json
 from ar_tracking.evaluation.bag_trajectory import read_bag_trajectory
 from ar_tracking.evaluation.timing import estimate_offset
 
@@ -9,7 +9,7 @@ def add_arguments(parser) -> None:
     parser.add_argument('--truth-topic', required=True)
     parser.add_argument('--estimate-topic', required=True)
     parser.add_argument('--axis', choices=('x', 'y', 'z'), help='motion axis (default: the one that moves most)')
-    parser.add_argument('--max-offset-ms', type=float, default=500.0)
+    parser.add_argument('--max-offset-ms', type=number(0, low_open=True), default=500.0)
     parser.add_argument('--json', action='store_true')
 
 

@@ -12,6 +12,10 @@ from scipy.optimize import minimize_scalar
 from ar_tracking.evaluation.trajectory import TrajectoryError
 
 
+# Below this peak of the normalised velocity cross-correlation the streams do not show one motion.
+MIN_CORRELATION = 0.5
+
+
 @dataclass
 class TimingOffset:
     offset_ms: float         # estimate stamps minus truth stamps for the same physical instant
@@ -68,13 +72,36 @@ def estimate_offset(truth_stamps_ns, truth_positions, estimate_stamps_ns, estima
     # correlation is flat over about one period: the fine search must reach that far.
     period_s = max(np.median(np.diff(truth_s)), np.median(np.diff(est_s)))
     half_window_s = max(2 * grid_ms * 1e-3, 1.5 * period_s)
-    fine = minimize_scalar(cost, bounds=(coarse_s - half_window_s, coarse_s + half_window_s),
-                           method='bounded', options={'xatol': 1e-7})
-    offset_s = float(fine.x)
+    peak = float(min(corr.max(), 1.0))
+    if peak < MIN_CORRELATION:
+        raise TrajectoryError(f'the streams\' velocities along {"xyz"[axis]} do not correlate (peak {peak:.2f}): '
+                              'that axis hardly moves, or the streams do not see the same motion')
+    offset_s = _fine_offset(cost, coarse_s, half_window_s, max_offset_ms * 1e-3)
     residual = np.interp(t_eval + offset_s, est_s, est_x) - x_eval
     residual -= residual.mean()
     velocity = np.gradient(np.interp(t_eval + offset_s, est_s, est_x), t_eval)
     dof = max(len(residual) - 2, 1)
     sigma_s = np.sqrt((residual @ residual) / dof / max(velocity @ velocity, 1e-300))
     return TimingOffset(offset_ms=offset_s * 1e3, sigma_ms=float(sigma_s * 1e3), axis=axis,
-                        correlation=float(min(corr.max(), 1.0)), samples=int(len(t_eval)))
+                        correlation=peak, samples=int(len(t_eval)))
+
+
+def _fine_offset(cost, start_s: float, half_window_s: float, max_offset_s: float) -> float:
+    """The offset minimising ``cost``, searched in windows of +-half_window_s from ``start_s``.
+
+    The coarse peak of staircase velocities can sit a window or more off the minimum (over a long search
+    the correlation's flat top shifts it): while the minimum lies on a window's edge, the window moves
+    on to it. An offset at or past +-max_offset_s is refused: there the cost interpolates past the ends
+    of the estimate stream, and a larger offset may be the true one.
+    """
+    centre_s = start_s
+    for _ in range(int(np.ceil(2 * max_offset_s / half_window_s)) + 2):
+        low, high = centre_s - half_window_s, centre_s + half_window_s
+        offset_s = float(minimize_scalar(cost, bounds=(low, high), method='bounded', options={'xatol': 1e-7}).x)
+        if abs(offset_s) >= max_offset_s:
+            break
+        if min(offset_s - low, high - offset_s) > 1e-5:
+            return offset_s
+        centre_s = offset_s
+    raise TrajectoryError(f'the best offset lies at or beyond the +-{max_offset_s * 1e3:g} ms searched: '
+                          'search wider (max_offset_ms)')

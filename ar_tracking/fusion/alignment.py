@@ -113,6 +113,10 @@ class HeadingDrift:
 
 def heading_drift(stamps_s, p_enu, p_world, segment_s=60.0, min_span_m=10.0, threshold_deg=5.0) -> HeadingDrift:
     """Yaw of the GPS -> world alignment fitted per time segment (segments spanning < min_span_m are skipped)."""
+    if not (np.isfinite(segment_s) and segment_s > 0 and np.isfinite(threshold_deg)):
+        # A segment of no length never advances through the run.
+        raise FusionInputError(f'heading drift: segment_s {segment_s} must be positive and threshold_deg '
+                               f'{threshold_deg} finite')
     stamps_s = np.asarray(stamps_s, float)
     src, dst = np.asarray(p_enu, float), np.asarray(p_world, float)
     starts, yaws = [], []

@@ -67,9 +67,37 @@ def load_params(path, node_name: str = 'fusion') -> dict:
     unknown = sorted(set(section) - set(FUSION_PARAMETERS) - {'use_sim_time', 'diagnostics_period_s'})
     if unknown:
         raise FusionInputError(f'{path}: unknown parameter(s) {unknown}')
+    for name, value in section.items():
+        if name in FUSION_PARAMETERS:
+            problem = _type_problem(value, *FUSION_PARAMETERS[name][::2])
+            if problem:
+                raise FusionInputError(f'{path}: parameter {name} = {value!r} {problem}')
     params = {name: spec[0] for name, spec in FUSION_PARAMETERS.items()}
     params.update(section)
     return params
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _type_problem(value, default, bounds) -> str | None:
+    """What keeps ``value`` from being the parameter the node would declare with ``default`` and ``bounds``
+    (its rclpy descriptor refuses the same), or None."""
+    if isinstance(default, bool):
+        return None if isinstance(value, bool) else 'must be true or false'
+    if isinstance(default, str):
+        return None if isinstance(value, str) else 'must be a string'
+    if isinstance(default, list):
+        kind = str if default and isinstance(default[0], str) else None
+        if not isinstance(value, list) or not all(isinstance(v, str) if kind else _is_number(v) for v in value):
+            return f'must be a list of {"strings" if kind else "numbers"}'
+        return None if kind or np.all(np.isfinite(value)) else 'must hold finite numbers'
+    if not (_is_number(value) and np.isfinite(value)):
+        return 'must be a finite number'
+    if bounds is not None and not bounds[0] <= value <= bounds[1]:
+        return f'is out of range {bounds[0]:g}..{bounds[1]:g}'
+    return None
 
 
 def pose_from_xyzrpy(values, name: str) -> np.ndarray:

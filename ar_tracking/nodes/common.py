@@ -5,7 +5,7 @@ from collections import Counter
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.exceptions import ParameterException
+from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
@@ -66,9 +66,22 @@ class DiagnosedNode(Node):
         self._diag_pub.publish(diagnostics_to_msg([record], self.get_clock().now().nanoseconds))
 
 
+def _one_line(error) -> str:
+    """An error's message on one line: rclpy's name errors quote the name on a second line and draw a caret
+    under the bad character on a third; rcl's parse errors add the C source locations."""
+    lines = [line.strip() for line in str(error).splitlines()]
+    return ' '.join(line for line in lines if line and set(line) != {'^'})
+
+
 def run_node(node_class, args=None) -> int:
     """The main() of every node: spin until Ctrl-C or an external shutdown, then clean up."""
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except (_rclpy.RCLError, _rclpy.UnknownROSArgsError) as exc:
+        # The command line's own arguments (a params file that is missing or not YAML, a bad remap).
+        reason = f'unknown ROS arguments {exc}' if isinstance(exc, _rclpy.UnknownROSArgsError) else exc
+        print(f'{node_class.__name__}: {_one_line(reason)}', file=sys.stderr)
+        return 2
     node = None
     try:
         node = node_class()
@@ -79,9 +92,10 @@ def run_node(node_class, args=None) -> int:
         if rclpy.ok():
             raise
         # SIGINT/SIGTERM arrived while the node was still being built: a clean stop, not a crash.
-    except (ArTrackingError, ParameterException) as exc:
-        # Bad configuration at start-up (ours, or a parameter rclpy refused): one clear line, non-zero exit.
-        print(f'{node_class.__name__}: {exc}', file=sys.stderr)
+    except (ArTrackingError, ParameterException, NameValidationException) as exc:
+        # Bad configuration at start-up (ours, a parameter rclpy refused, or a topic name made of one): one clear
+        # line, non-zero exit.
+        print(f'{node_class.__name__}: {_one_line(exc)}', file=sys.stderr)
         return 2
     finally:
         if node is not None:
