@@ -88,7 +88,7 @@ def test_cli_writes_yaml_and_json(tmp_path, capsys):
 @pytest.mark.parametrize('content, extra, message', [
     ('X,Y,Z,u,v\n1,2,3,4\n', [], '5 columns'),
     (b'\x89PNG\r\n\x1a\n\xff\xd8', [], 'points.csv: not a text file, so not CSV'),
-    ('X,Y,Z,u,v\n1,2,3,4,5\n', ['--width', '-640'], 'argument --width: -640 is not a positive number of pixels'),
+    ('X,Y,Z,u,v\n1,2,3,4,5\n', ['--width', '-640'], 'argument --width: -640 is not in [1, inf)'),
 ])
 def test_cli_rejects_bad_input_with_one_line(tmp_path, capsys, content, extra, message):
     csv = tmp_path / 'points.csv'

@@ -65,7 +65,7 @@ def test_json_with_init_pose(scene, capsys):
     (['--max-false-alarm', '-1'], 'argument --max-false-alarm: -1 is not in (0, 1]'),
     (['--detect-max-false-alarm', '0'], 'argument --detect-max-false-alarm: 0 is not in (0, 1]'),
     (['--scale', '-1'], 'argument --scale: -1 is not in (0, 1e+06]'),
-    (['--turn-check-every-n-frames', '-1'], 'argument --turn-check-every-n-frames: -1 is negative'),
+    (['--turn-check-every-n-frames', '-1'], 'argument --turn-check-every-n-frames: -1 is not in [0, inf)'),
 ])
 def test_bad_input_exits_with_one_line(scene, capsys, extra, message):
     folder, _ = scene

@@ -1,5 +1,4 @@
 """`ar-tracking calibrate dlt`: 11-parameter DLT from >= 6 non-coplanar 3D-2D points, decomposed."""
-import argparse
 import csv
 import sys
 
@@ -8,6 +7,7 @@ import numpy as np
 from ar_tracking.calibration import CalibrationError
 from ar_tracking.calibration.dlt import calibrate_dlt
 from ar_tracking.camera.model import CameraModel, save_camera_yaml
+from ar_tracking.cli.main import number
 
 COLUMNS = ('X', 'Y', 'Z', 'u', 'v')
 
@@ -16,18 +16,11 @@ def add_arguments(parser):
     parser.add_argument('--points', required=True, help='CSV with columns X,Y,Z,u,v (world units, px); header optional')
     parser.add_argument('--refine', action='store_true',
                         help='nonlinear refinement of all parameters plus radial distortion k1, k2')
-    parser.add_argument('--width', type=_pixels, help='image width in px (default: 2 u0, rounded)')
-    parser.add_argument('--height', type=_pixels, help='image height in px (default: 2 v0, rounded)')
+    parser.add_argument('--width', type=number(1, integer=True), help='image width in px (default: 2 u0, rounded)')
+    parser.add_argument('--height', type=number(1, integer=True), help='image height in px (default: 2 v0, rounded)')
     parser.add_argument('--camera-name', default='camera')
     parser.add_argument('--out', required=True, help='ROS calibration YAML to write')
     parser.add_argument('--json', action='store_true', help='print the result as one JSON document')
-
-
-def _pixels(text: str) -> int:
-    value = int(text)
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f'{text} is not a positive number of pixels')
-    return value
 
 
 def read_points(path):

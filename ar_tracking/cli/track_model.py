@@ -1,5 +1,4 @@
 """`ar-tracking track-model`: track CAD models or planar templates through images or a bag, offline."""
-import argparse
 import glob
 import sys
 from pathlib import Path
@@ -7,37 +6,21 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ar_tracking.cli.main import number
 from ar_tracking.errors import ArTrackingError
-
-
-def _bounded(low: float, high: float, low_open: bool = False):
-    """An argparse type: a number in [low, high] (or (low, high] with ``low_open``)."""
-    def parse(text: str) -> float:
-        value = float(text)
-        if not (low < value <= high if low_open else low <= value <= high):
-            raise argparse.ArgumentTypeError(f'{text} is not in {"(" if low_open else "["}{low:g}, {high:g}]')
-        return value
-    return parse
-
-
-def _count(text: str) -> int:
-    value = int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f'{text} is negative')
-    return value
 
 
 def add_arguments(parser) -> None:
     from ar_tracking.markerless.detect import DETECT_MAX_FALSE_ALARM, DETECT_MIN_SCORE, PoseRange
     from ar_tracking.markerless.tracker import MAX_FALSE_ALARM, MIN_SCORE, TURN_CHECK_EVERY_N_FRAMES
 
-    fraction, probability = _bounded(0.0, 1.0), _bounded(0.0, 1.0, low_open=True)
+    fraction, probability = number(0, 1), number(0, 1, low_open=True)
     defaults = PoseRange()
     parser.add_argument('--model', action='append', required=True, metavar='FILE',
                         help='model file (STL, OBJ, PLY, OFF, DXF, .cao, or an image = planar template); repeatable')
     parser.add_argument('--name', action='append', default=[], help='one name per --model (default: file stem)')
     parser.add_argument('--units', help='unit of the CAD coordinates: m, cm, mm, in, ft (required for a CAD model)')
-    parser.add_argument('--scale', type=_bounded(0.0, 1e6, low_open=True), default=1.0,
+    parser.add_argument('--scale', type=number(0, 1e6, low_open=True), default=1.0,
                         help='extra scale of the CAD coordinates')
     parser.add_argument('--template-width-m', type=float, default=0.0, help='physical width of a planar template')
     parser.add_argument('--camera', required=True, help='camera calibration YAML (ROS format)')
@@ -57,7 +40,7 @@ def add_arguments(parser) -> None:
                         help='largest chance probability of a tracked pose\'s edge matches (default %(default)g)')
     parser.add_argument('--detect-max-false-alarm', type=probability, default=DETECT_MAX_FALSE_ALARM,
                         help='the same for a detection (default %(default)g)')
-    parser.add_argument('--turn-check-every-n-frames', type=_count, default=TURN_CHECK_EVERY_N_FRAMES,
+    parser.add_argument('--turn-check-every-n-frames', type=number(0, integer=True), default=TURN_CHECK_EVERY_N_FRAMES,
                         help='try a tracked pose turned about the line of sight once in this many frames '
                              '(default %(default)d, 0: never)')
     parser.add_argument('--detect-effort', choices=('fast', 'thorough'), default='fast',

@@ -1,0 +1,42 @@
+"""The argument types every subcommand shares: numbers in a range, PNG plot paths."""
+import argparse
+import re
+
+import pytest
+
+from ar_tracking.cli.main import number, png_path
+
+
+@pytest.mark.parametrize('kind, text, expected', [
+    (number(), '-2.5', -2.5),
+    (number(0, 1), '0', 0.0),
+    (number(0, 1), '1', 1.0),
+    (number(0, low_open=True), '1e-9', 1e-9),
+    (number(1, integer=True), '640', 640),
+])
+def test_a_number_in_range_is_taken(kind, text, expected):
+    assert kind(text) == expected
+
+
+@pytest.mark.parametrize('kind, text, message', [
+    (number(), 'nan', 'nan is not in (-inf, inf)'),
+    (number(), 'inf', 'inf is not in (-inf, inf)'),
+    (number(0, 1), '1.5', '1.5 is not in [0, 1]'),
+    (number(0, low_open=True), '0', '0 is not in (0, inf)'),
+    (number(1, integer=True), '0', '0 is not in [1, inf)'),
+    (number(1, integer=True), '2.5', '2.5 is not an integer'),
+    (number(), 'fast', 'fast is not a number'),
+])
+def test_a_number_out_of_range_says_so(kind, text, message):
+    with pytest.raises(argparse.ArgumentTypeError, match=f'^{re.escape(message)}$'):
+        kind(text)
+
+
+@pytest.mark.parametrize('text, ok', [('plot.png', True), ('PLOT.PNG', True), ('plot.txt', False), ('plot', False),
+                                      ('.', False)])
+def test_a_plot_is_a_png_file(text, ok):
+    if ok:
+        assert png_path(text) == text
+    else:
+        with pytest.raises(argparse.ArgumentTypeError, match='give the name of a .png file'):
+            png_path(text)
