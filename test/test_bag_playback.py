@@ -2,19 +2,21 @@
 import pytest
 
 from ar_tracking.bag import BagError, TopicInfo
-from ar_tracking.bag.playback import PlaybackClock, parse_rate, parse_remaps, select_topics, time_window
+from ar_tracking.bag.playback import (PlaybackClock, check_topic_name, parse_rate, parse_remaps, select_topics,
+                                      time_window)
 
 TOPICS = [TopicInfo('/camera/image_raw', 'sensor_msgs/msg/Image', 10),
           TopicInfo('/camera/camera_info', 'sensor_msgs/msg/CameraInfo', 10),
           TopicInfo('/imu/data_raw', 'sensor_msgs/msg/Imu', 100)]
 
 
-@pytest.mark.parametrize('text, rate', [('1', 1.0), ('0.25', 0.25), ('max', None), ('MAX', None), ('10', 10.0)])
+@pytest.mark.parametrize('text, rate', [('1', 1.0), ('0.25', 0.25), ('max', None), ('MAX', None), ('10', 10.0),
+                                        ('1000', 1000.0)])
 def test_rate(text, rate):
     assert parse_rate(text) == rate
 
 
-@pytest.mark.parametrize('text', ['0', '-1', 'fast', 'inf', 'nan'])
+@pytest.mark.parametrize('text', ['0', '-1', 'fast', 'inf', 'nan', '1e6'])  # 1e6: the node's descriptor refused it
 def test_bad_rate(text):
     with pytest.raises(BagError, match='rate'):
         parse_rate(text)
@@ -25,6 +27,17 @@ def test_remaps():
     for bad in ['/a=/b', ':=/b', '/a:=']:
         with pytest.raises(BagError, match='FROM:=TO'):
             parse_remaps([bad])
+
+
+@pytest.mark.parametrize('name, ok', [('/topic', True), ('topic', True), ('~/private', True), ('/a/b_2', True),
+                                      ('bad name', False), ('/a//b', False), ('/2d', False), ('/a/', False)])
+def test_topic_names(name, ok):
+    """rcl refused a bad remap with an RCLError that named no option."""
+    if ok:
+        assert check_topic_name(name) == name and parse_remaps([f'{name}:=/x']) == {name: '/x'}
+    else:
+        with pytest.raises(BagError, match='is not a topic name'):
+            parse_remaps([f'/x:={name}'])
 
 
 @pytest.mark.parametrize('include, exclude, names', [

@@ -5,12 +5,17 @@ moves the anchor, so playback resumes where it stopped. ``rate=None`` means as f
 the subscribers take the messages (the player then waits for acknowledgements, not time).
 """
 import fnmatch
+import re
 from dataclasses import dataclass
 
 from ar_tracking.bag.errors import BagError
 from ar_tracking.bag.reader import TopicInfo
 
 NS_PER_S = 1_000_000_000
+
+
+# The fastest factor of recorded speed the player takes (beyond it, use 'max').
+MAX_RATE = 1000.0
 
 
 def parse_rate(text: str) -> float | None:
@@ -21,9 +26,21 @@ def parse_rate(text: str) -> float | None:
         rate = float(text)
     except ValueError:
         raise BagError(f"rate {text!r} is neither a number nor 'max'") from None
-    if not rate > 0.0 or rate == float('inf'):
-        raise BagError(f"rate must be a positive finite number or 'max', got {text!r}")
+    if not 0.0 < rate <= MAX_RATE:
+        raise BagError(f"rate must be a number in (0, {MAX_RATE:g}] or 'max', got {text!r}")
     return rate
+
+
+# A ROS topic name: tokens of letters, digits and _ (not starting with a digit) between slashes, relative
+# (or ~-private) or absolute; rcl refuses any other with an error that names no option.
+_TOPIC_NAME = re.compile(r'(/|~/)?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*')
+
+
+def check_topic_name(name: str, what: str = 'topic') -> str:
+    """``name``, or a BagError saying it is no topic name."""
+    if not _TOPIC_NAME.fullmatch(name):
+        raise BagError(f'{what} {name!r} is not a topic name (letters, digits and _ between slashes)')
+    return name
 
 
 def parse_remaps(items) -> dict[str, str]:
@@ -33,7 +50,7 @@ def parse_remaps(items) -> dict[str, str]:
         source, sep, target = item.partition(':=')
         if not sep or not source or not target:
             raise BagError(f'remap {item!r} is not of the form FROM:=TO')
-        remaps[source] = target
+        remaps[check_topic_name(source, 'remap source')] = check_topic_name(target, 'remap target')
     return remaps
 
 

@@ -23,8 +23,12 @@ def run(args) -> int:
     from rclpy.parameter import Parameter
     from rclpy.signals import SignalHandlerOptions
 
+    from ar_tracking.bag.playback import check_topic_name
     from ar_tracking.nodes.bag_player import use_fast_acknowledgements
     from ar_tracking.nodes.bag_recorder import BagRecorder
+
+    for topic in args.topics:
+        check_topic_name(topic)
 
     # Our own handlers, not rclpy's: rclpy's shut the context down at once, losing the
     # messages already delivered to our subscriptions but not yet taken.

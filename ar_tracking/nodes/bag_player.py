@@ -17,7 +17,7 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSPro
 from rosbags.interfaces import Qos, QosReliability
 
 from ar_tracking.bag import BagError, common_qos, open_bag, qos_from_dict
-from ar_tracking.bag.playback import PlaybackClock, select_topics, time_window
+from ar_tracking.bag.playback import MAX_RATE, PlaybackClock, select_topics, time_window
 from ar_tracking.nodes.common import DiagnosedNode, declare, run_node
 from msg_adapters.factory import rclpy_class
 from msg_adapters.time import ns_to_clock
@@ -100,7 +100,7 @@ class BagPlayer(DiagnosedNode):
         super().__init__('bag_player', **kwargs)
         bag_path = declare(self, 'bag', '', 'Bag to play (rosbag2 folder, .db3 or .mcap)', read_only=True)
         rate = declare(self, 'rate', 1.0, 'Speed factor of recorded time; 0 = as fast as subscribers take',
-                       low=0.0, high=1000.0)
+                       low=0.0, high=MAX_RATE)
         self.loop = declare(self, 'loop', False, 'Start again at the end')
         start_offset_s = declare(self, 'start_offset_s', 0.0, 'Skip this much of the bag', low=0.0, high=1e9)
         duration_s = declare(self, 'duration_s', 0.0, 'Play only this long (bag time); 0 = to the end',
