@@ -10,7 +10,7 @@ from ar_tracking.calibration import CalibrationError
 from ar_tracking.calibration.patterns import PATTERNS, BoardSpec, detect
 from ar_tracking.calibration.zhang import calibrate, select_views
 from ar_tracking.camera.model import save_camera_yaml
-from ar_tracking.cli.main import png_path
+from ar_tracking.cli.main import number, png_path
 
 
 def add_arguments(parser):
@@ -19,14 +19,14 @@ def add_arguments(parser):
     source.add_argument('--bag', help='rosbag2 bag holding the views')
     parser.add_argument('--topic', default='/camera/image_raw', help='image topic in --bag (default %(default)s)')
     parser.add_argument('--pattern', choices=PATTERNS, required=True)
-    parser.add_argument('--cols', type=int, required=True,
+    parser.add_argument('--cols', type=number(1, integer=True), required=True,
                         help='inner corners (chessboard), circles (circles) or squares (charuco) across')
-    parser.add_argument('--rows', type=int, required=True, help='the same, down')
-    parser.add_argument('--square', type=float, required=True, help='square side or circle spacing, metres')
-    parser.add_argument('--marker', type=float, help='ChArUco marker side, metres')
+    parser.add_argument('--rows', type=number(1, integer=True), required=True, help='the same, down')
+    parser.add_argument('--square', type=number(0, low_open=True), required=True, help='square side or circle spacing, metres')
+    parser.add_argument('--marker', type=number(0, low_open=True), help='ChArUco marker side, metres')
     parser.add_argument('--dictionary', default='DICT_5X5_100', help='ChArUco ArUco dictionary (default %(default)s)')
     parser.add_argument('--fix-aspect-ratio', action='store_true', help='estimate one focal length (fx = fy)')
-    parser.add_argument('--max-blur', type=float, default=5.0,
+    parser.add_argument('--max-blur', type=number(0, low_open=True), default=5.0,
                         help='reject views whose edge width exceeds this many px (default %(default)s)')
     parser.add_argument('--camera-name', default='camera')
     parser.add_argument('--plot', type=png_path, metavar='PNG',

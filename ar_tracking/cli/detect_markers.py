@@ -5,7 +5,7 @@ import cv2
 from tqdm import tqdm
 
 from ar_tracking.camera.model import load_camera_yaml
-from ar_tracking.cli.main import print_json
+from ar_tracking.cli.main import number, print_json
 from ar_tracking.errors import ArTrackingError
 from ar_tracking.markers.detect import BACKENDS
 from ar_tracking.markers.tracker import MarkerTracker, TrackerConfig, single_marker_name
@@ -17,15 +17,14 @@ def add_arguments(parser) -> None:
                         help='OpenCV dictionary name (DICT_4X4_50 ... DICT_APRILTAG_36h11) or a custom dictionary YAML')
     parser.add_argument('--backend', choices=BACKENDS, default='aruco', help='detector (default: aruco)')
     parser.add_argument('--camera', help='ROS calibration YAML of the camera: adds each marker\'s pose')
-    parser.add_argument('--size', type=float, help='marker side (black border) in metres, with --camera')
+    parser.add_argument('--size', type=number(0, low_open=True),
+                        help='marker side (black border) in metres, with --camera')
     parser.add_argument('--json', action='store_true', help='print one JSON document on stdout')
 
 
 def run(args) -> int:
     if (args.camera is None) != (args.size is None):
         raise ArTrackingError('--camera and --size go together: a pose needs both the camera and the marker size')
-    if args.size is not None and not args.size > 0:
-        raise ArTrackingError(f'--size {args.size} must be a positive length in metres')
     camera = load_camera_yaml(args.camera) if args.camera else None
     config = TrackerConfig(dictionary=args.dictionary, backend=args.backend, default_size_m=args.size or 1.0,
                            flow_max_frames=0)

@@ -3,6 +3,7 @@ import shlex
 import sys
 from pathlib import Path
 
+from ar_tracking.cli.main import number
 from ar_tracking.launch.graph import load_graph
 from ar_tracking.launch.supervisor import STOP_TIMEOUT_S, ProcessSpec, Supervisor
 
@@ -11,7 +12,7 @@ def add_arguments(parser) -> None:
     parser.add_argument('graph', type=Path, help='graph YAML (see params/stack.launch.yaml)')
     parser.add_argument('--processes', action='store_true',
                         help='one process per node (default: all nodes in this process on one executor)')
-    parser.add_argument('--stop-timeout', type=float, default=STOP_TIMEOUT_S, metavar='S',
+    parser.add_argument('--stop-timeout', type=number(0), default=STOP_TIMEOUT_S, metavar='S',
                         help=f'--processes: seconds nodes get to exit before SIGTERM (default {STOP_TIMEOUT_S:g})')
     parser.add_argument('--dry-run', action='store_true', help='check the graph and print the node commands only')
     parser.add_argument('--json', action='store_true', help='print one JSON summary on stdout when the graph stops')
