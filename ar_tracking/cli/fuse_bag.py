@@ -22,6 +22,11 @@ from msg_adapters.navsat import navsat_to_fix
 from msg_adapters.pose import odometry_to_state, pose_with_covariance_to_pose
 
 
+# The message type each input role reads.
+ROLE_TYPES = {'imu': 'sensor_msgs/msg/Imu', 'odom': 'nav_msgs/msg/Odometry', 'gps': 'sensor_msgs/msg/NavSatFix',
+              'vision': 'geometry_msgs/msg/PoseWithCovarianceStamped'}
+
+
 @dataclass
 class FuseResult:
     outputs: list = field(default_factory=list)        # FusedOutput at IMU rate
@@ -41,10 +46,16 @@ def fuse_bag(path, params: dict, progress: bool = True, collect_gps_topic: str =
     feeder = FusionFeeder(engine, use_imu_orientation=bool(params['use_imu_orientation']),
                           world_frame=str(params['world_frame']), vision_target_poses=vision_target_poses(params))
     handlers = {}
+
+    def role(topic: str, kind: str, handle) -> None:
+        if topic in handlers and handlers[topic][0] != kind:
+            raise ArTrackingError(f'topic {topic!r} is given two roles, {handlers[topic][0]} and {kind}')
+        handlers[topic] = (kind, handle)
+
     if params['imu_topic']:
-        handlers[params['imu_topic']] = ('imu', lambda r: feeder.imu(imu_to_sample(r.message)))
+        role(params['imu_topic'], 'imu', lambda r: feeder.imu(imu_to_sample(r.message)))
     if params['odom_topic']:
-        handlers[params['odom_topic']] = ('odom', lambda r: feeder.odometry(odometry_to_state(r.message)))
+        role(params['odom_topic'], 'odom', lambda r: feeder.odometry(odometry_to_state(r.message)))
     result = FuseResult()
 
     def gps(record, fused: bool):
@@ -53,15 +64,19 @@ def fuse_bag(path, params: dict, progress: bool = True, collect_gps_topic: str =
         return feeder.gps(fix) if fused else None
 
     for topic in {params['gps_topic'], collect_gps_topic} - {''}:
-        handlers[topic] = ('gps', lambda r, f=topic == params['gps_topic']: gps(r, f))
+        role(topic, 'gps', lambda r, f=topic == params['gps_topic']: gps(r, f))
     for topic in params['vision_topics']:
         if topic:
-            handlers[topic] = ('vision', lambda r, t=topic: feeder.vision(t, pose_with_covariance_to_pose(r.message)))
+            role(topic, 'vision', lambda r, t=topic: feeder.vision(t, pose_with_covariance_to_pose(r.message)))
     with open_bag(path) as bag:
-        present = {t.name for t in bag.topics}
+        present = {t.name: t.msgtype for t in bag.topics}
         missing = sorted(t for t in handlers if t not in present)
         if missing:
             raise ArTrackingError(f'{path}: topic(s) {missing} not in the bag (it has {sorted(present)})')
+        for topic, (kind, _) in handlers.items():
+            if present[topic] != ROLE_TYPES[kind]:
+                raise ArTrackingError(f'{path}: topic {topic!r} holds {present[topic]}, not the {ROLE_TYPES[kind]} '
+                                      f'a {kind} input needs')
         total = sum(t.count for t in bag.topics if t.name in handlers)
         for record in tqdm(bag.messages(topics=list(handlers)), total=total, desc='fuse-bag', unit='msg',
                            file=sys.stderr, disable=not progress):
