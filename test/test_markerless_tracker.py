@@ -9,7 +9,7 @@ from ar_tracking.geometry.transforms import make_transform, matrix_from_rpy
 from ar_tracking.markerless.model import ModelError, load_object_model
 from ar_tracking.markerless.refine import edge_pyramid
 from ar_tracking.markerless.scenes import Lighting, SceneObject, box_mesh, render_frame, textured_background
-from ar_tracking.markerless.tracker import MultiTracker, ObjectTracker, distance_from_camera_m, measure_pair
+from ar_tracking.markerless.tracker import MultiTracker, ObjectTracker
 
 CAMERA = CameraModel.from_intrinsics(720, 576, 800.0, 800.0, 359.5, 287.5)
 SIZE = (0.15, 0.10, 0.08)

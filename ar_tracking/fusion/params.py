@@ -3,8 +3,6 @@
 A params file is the usual ROS 2 form (``fusion: {ros__parameters: {...}}``); ``load_params``
 reads it without ROS so that ``ar-tracking fuse-bag`` and the node share one configuration.
 """
-from pathlib import Path
-
 import numpy as np
 
 from ar_tracking.fusion import FusionInputError

@@ -89,8 +89,8 @@ TILT_SCHEDULE = ((1, 3),)
 # over marker 7's pattern reached 1e-2..1e-7 at scores up to 0.79, the true tool's detections from 1.5 m
 # 1e-10 and less.
 DETECT_MAX_FALSE_ALARM = 1e-8
-# The score a detection must reach in the node and the CLI, stricter than tracking's MIN_SCORE: no prior backs
-# a detection. (``Detector``'s own default stays at 0.5, the score the bench's detection rates are counted at.)
+# The score a detection must reach in the node and the CLI (and the bench's main figures), stricter than
+# tracking's MIN_SCORE: no prior backs a detection. ``Detector``'s own default stays at 0.5, which tests use.
 DETECT_MIN_SCORE = 0.75
 
 

@@ -89,20 +89,20 @@ class MarkerlessTrackerNode(DiagnosedNode):
         self.acceleration_sigma_deg = declare(self, 'acceleration_sigma_deg', ACCELERATION_SIGMA_DEG, 'Tracking '
                                               'prior: change of the rotation per frame from one frame to the next '
                                               '(one sigma), deg', low=0.001, high=180.0, read_only=True)
+        default = PoseRange()
+
+        def range_parameter(name: str, description: str) -> tuple:
+            return tuple(declare(self, name, [float(v) for v in getattr(default, name)], description, read_only=True))
+
         self.pose_range = PoseRange(
-            longitude_deg=tuple(declare(self, 'longitude_deg', [-30.0, 30.0], 'Detection: longitude range, deg',
-                                        read_only=True)),
-            latitude_deg=tuple(declare(self, 'latitude_deg', [-30.0, 30.0], 'Detection: latitude range, deg',
-                                       read_only=True)),
-            roll_deg=tuple(declare(self, 'roll_deg', [-180.0, 180.0], 'Detection: camera roll range, deg',
-                                   read_only=True)),
-            distance_m=tuple(declare(self, 'distance_m', [0.8, 2.5], 'Detection: distance range, m',
-                                     read_only=True)),
-            reference_rpy_deg=tuple(declare(self, 'reference_rpy_deg', [0.0, 0.0, 0.0],
-                                            'Detection: orientation of the model at the range centre, deg',
-                                            read_only=True)),
-            view_step_deg=declare(self, 'view_step_deg', 20.0, 'Detection: view step, deg', low=1.0, high=90.0,
-                                  read_only=True))
+            longitude_deg=range_parameter('longitude_deg', 'Detection: longitude range, deg'),
+            latitude_deg=range_parameter('latitude_deg', 'Detection: latitude range, deg'),
+            roll_deg=range_parameter('roll_deg', 'Detection: camera roll range, deg'),
+            distance_m=range_parameter('distance_m', 'Detection: distance range, m'),
+            reference_rpy_deg=range_parameter('reference_rpy_deg', 'Detection: orientation of the model at the '
+                                              'range centre, deg'),
+            view_step_deg=declare(self, 'view_step_deg', default.view_step_deg, 'Detection: view step, deg',
+                                  low=1.0, high=90.0, read_only=True))
         self.cache_dir = declare(self, 'cache_dir', '', 'Folder of trained views (empty: no cache)',
                                  read_only=True) or None
         slop_ms = declare(self, 'sync_slop_ms', 0.0, 'Max stamp difference image-camera_info (0: identical)',
