@@ -1,4 +1,5 @@
 """Occluder layers over images: silhouette against ar_tracking.render, untouched pixels, z-buffer, bad files."""
+import re
 from pathlib import Path
 
 import numpy as np
@@ -119,9 +120,18 @@ occluders:
     ('supersample: 0\noccluders:\n  - {shape: {type: box, size_m: [1, 1, 1]}, offset_m: [0, 0, 1]}', 'supersample'),
     ('camera_pose: {topic: /a, static: {position: [0, 0, 0]}}\noccluders:\n'
      '  - {shape: {type: box, size_m: [1, 1, 1]}, frame: mocap, pose: {position: [0, 0, 1]}}', 'give either topic'),
+    ('occluders:\n  - {shape: {type: box, size_m: [1, -1, 1]}, offset_m: [0, 0, 1]}',
+     'occluders[0].shape.size_m: [1.0, -1.0, 1.0] must be three positive lengths'),
+    # A misspelt key would leave its default in place without a word.
+    ('occluders:\n  - {shape: {type: box, size_m: [1, 1, 1]}, offset_m: [0, 0, 1], colour: [1, 0, 0]}',
+     "occluders[0].colour: unknown key; did you mean 'color'?"),
+    ('lighting: {ambiant: 0.5}\noccluders:\n  - {shape: {type: box, size_m: [1, 1, 1]}, offset_m: [0, 0, 1]}',
+     "lighting.ambiant: unknown key; did you mean 'ambient'?"),
+    ('occluders:\n  - {shape: {type: box, size_m: [1, 1, 1]}, frame: mocap, pose: {position: [0, 0, 1]}}\n'
+     'camera_pose: {topic: /a, max_gap: 0.1}', "camera_pose.max_gap: unknown key; did you mean 'max_gap_s'?"),
 ])
 def test_bad_occluder_files_name_the_key(tmp_path, text, message):
-    with pytest.raises(AugmentError, match=message.replace('[', r'\[').replace(']', r'\]')):
+    with pytest.raises(AugmentError, match=re.escape(message)):
         _spec(tmp_path, text)
 
 

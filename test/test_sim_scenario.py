@@ -123,6 +123,18 @@ BAD_INPUTS = [
      'occluders[0].targets', 'hammer'),
     ('no pixel samples', lambda t, d: t.replace('rate_hz: 5', 'rate_hz: 5\n  pixel_samples: 0'),
      'camera.pixel_samples', 'outside [1, 8]'),
+    # A misspelt key would leave its default in place without a word.
+    ('misspelt top-level key', lambda t, d: t.replace('duration_s: 2', 'duration_s: 2\nsed: 3'),
+     'sed', "did you mean 'seed'"),
+    ('misspelt camera key', lambda t, d: t.replace('rate_hz: 5', 'rate_hz: 5\n  nosie: 4'),
+     'camera.nosie', "did you mean 'noise'"),
+    ('misspelt object key', lambda t, d: t.replace('id: 1, size_m', 'id: 1, sise_m: 0.2, size_m'),
+     'objects[0].sise_m', "did you mean 'size_m'"),
+    ('misspelt pose key', lambda t, d: t.replace('pose: {position: [0.1, 0, 0]}', 'pose: {position: [0.1, 0, 0], rpy: [0, 0, 90]}'),
+     'objects[1].pose.rpy', "did you mean 'rpy_deg'"),
+    ('misspelt occluder key', lambda t, d: t.replace('count: 3', 'cuont: 3'), 'occluders[0].cuont', "did you mean 'count'"),
+    ('misspelt waypoint key', lambda t, d: t.replace('{t_s: 2, position', '{t_s: 2, lok_at: [0, 0, 0], position'),
+     'camera.trajectory.waypoints', "unknown key 'lok_at'"),
 ]
 
 

@@ -39,7 +39,6 @@ from ar_tracking.render.mesh import rasterize_mesh, shade_faces
 # The scenario reader's sections give every error its file and key; occluder files share its pose,
 # colour and mesh keys, so they are read with the same pieces.
 from ar_tracking.sim.scenario import ScenarioError, _color, _load_mesh_at, _pose, _Section
-from ar_tracking.sim.trajectory import rotation_from_spec
 
 FRAMES = ('camera', 'mocap')
 
@@ -77,9 +76,12 @@ def load_occluders(path) -> OccluderSpec:
     path = Path(path)
     data = read_yaml(path, AugmentError, 'the occluder file')
     try:
-        return _parse(_Section(data, '', str(path)), path.parent)
+        root = _Section(data, '', str(path))
+        spec = _parse(root, path.parent)
+        root.check_keys()
     except ScenarioError as exc:
         raise AugmentError(str(exc)) from exc
+    return spec
 
 
 def _parse(root: '_Section', base: Path) -> OccluderSpec:
@@ -95,14 +97,16 @@ def _parse(root: '_Section', base: Path) -> OccluderSpec:
         frame = occ.text('frame', default='camera', choices=FRAMES)
         if frame == 'camera':
             offset = occ.vector('offset_m', 3)
-            T = make_transform(occ.guard('rpy_deg', rotation_from_spec, occ.data, offset), offset)
+            T = make_transform(occ.rotation(offset), offset)
         else:
             T = _pose(occ, 'pose')
         spec.occluders.append(Occluder(_load_mesh_at(occ, base), frame, T, _color(occ, 'color', [0.15, 0.15, 0.18])))
     if not spec.occluders:
         root.fail('occluders', 'give at least one occluder')
+    # Asked either way: a camera pose given for occluders that do not need it is not a misspelt key.
+    has_camera_pose = root.has('camera_pose')
     if spec.needs_camera_pose:
-        if not root.has('camera_pose'):
+        if not has_camera_pose:
             root.fail('camera_pose', 'missing: occluders in the mocap frame need the camera pose topic')
         cam = root.section('camera_pose')
         if cam.has('topic') == cam.has('static'):

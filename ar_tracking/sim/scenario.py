@@ -10,6 +10,7 @@ Example (render frames in memory, no ROS)::
 
 Every error is a ScenarioError naming the file and the key (``objects[1].dictionary``).
 """
+import difflib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -23,7 +24,7 @@ from ar_tracking.geometry.transforms import invert_transform, make_transform, ma
 from ar_tracking.meshes import Mesh, load_mesh, mesh_from_arrays
 from ar_tracking.render.textures import (PlanarTexture, charuco_board, charuco_texture, chessboard_corners_target,
                                          chessboard_texture, image_texture, marker_corners_target, marker_texture)
-from ar_tracking.sim.trajectory import Trajectory, rotation_from_spec
+from ar_tracking.sim.trajectory import ROTATION_KEYS, Trajectory, rotation_from_spec
 
 NS = 1_000_000_000
 
@@ -39,6 +40,23 @@ class _Section:
         if not isinstance(data, dict):
             raise ScenarioError(f'{source}: {path or "scenario"}: expected a mapping, got {type(data).__name__}')
         self.data, self.path, self.source = data, path, source
+        # Every key asked for, present or not, and the sections read from this one: what ``check_keys`` knows.
+        self.asked, self.children = set(), []
+
+    def check_keys(self):
+        """A ScenarioError at the first key of this section or those read from it that nothing asked for:
+        a misspelt key would otherwise leave its default in place without a word."""
+        for name in self.data:
+            if name not in self.asked:
+                close = difflib.get_close_matches(str(name), sorted(map(str, self.asked)), n=1)
+                hint = f'; did you mean {close[0]!r}?' if close else f'; known here: {", ".join(sorted(self.asked))}'
+                self.fail(name, f'unknown key{hint}')
+        for child in self.children:
+            child.check_keys()
+
+    def _get(self, name, default=None):
+        self.asked.add(name)
+        return self.data.get(name, default)
 
     def key(self, name) -> str:
         return f'{self.path}.{name}' if self.path else str(name)
@@ -47,25 +65,30 @@ class _Section:
         raise ScenarioError(f'{self.source}: {self.key(name)}: {message}')
 
     def has(self, name) -> bool:
+        self.asked.add(name)
         return name in self.data
 
     def raw(self, name, default=None):
-        return self.data.get(name, default)
+        return self._get(name, default)
 
     def section(self, name, default=None) -> '_Section':
-        value = self.data.get(name, default)
+        value = self._get(name, default)
         if value is None:
             self.fail(name, 'missing')
-        return _Section(value, self.key(name), self.source)
+        child = _Section(value, self.key(name), self.source)
+        self.children.append(child)
+        return child
 
     def sections(self, name) -> list:
-        value = self.data.get(name, [])
+        value = self._get(name, [])
         if not isinstance(value, list):
             self.fail(name, f'expected a list, got {type(value).__name__}')
-        return [_Section(v, f'{self.key(name)}[{k}]', self.source) for k, v in enumerate(value)]
+        children = [_Section(v, f'{self.key(name)}[{k}]', self.source) for k, v in enumerate(value)]
+        self.children += children
+        return children
 
     def number(self, name, default=None, low=None, high=None, positive=False, integer=False):
-        value = self.data.get(name, default)
+        value = self._get(name, default)
         if value is None:
             self.fail(name, 'missing')
         if isinstance(value, str):
@@ -87,7 +110,7 @@ class _Section:
         return int(value) if integer else float(value)
 
     def vector(self, name, n, default=None):
-        value = self.data.get(name, default)
+        value = self._get(name, default)
         if value is None:
             self.fail(name, 'missing')
         try:
@@ -99,7 +122,7 @@ class _Section:
         return v
 
     def text(self, name, default=None, choices=None):
-        value = self.data.get(name, default)
+        value = self._get(name, default)
         if value is None:
             self.fail(name, 'missing')
         if not isinstance(value, str):
@@ -107,6 +130,11 @@ class _Section:
         if choices is not None and value not in choices:
             self.fail(name, f'{value!r} is not one of {list(choices)}')
         return value
+
+    def rotation(self, position) -> np.ndarray:
+        """The rotation this section gives by one of ROTATION_KEYS (``rotation_from_spec``)."""
+        self.asked.update(ROTATION_KEYS)
+        return self.guard('rpy_deg', rotation_from_spec, self.data, position)
 
     def guard(self, name, func, *args, **kwargs):
         """Call func, turning any ArTrackingError into a ScenarioError at this key."""
@@ -122,7 +150,7 @@ def _pose(section: _Section, name: str) -> np.ndarray:
     """A pose mapping {position, rpy_deg | quat_xyzw | look_at} -> 4x4."""
     s = section.section(name)
     position = s.vector('position', 3, default=[0, 0, 0])
-    R = s.guard(name, rotation_from_spec, s.data, position)
+    R = s.rotation(position)
     return make_transform(R, position)
 
 
@@ -318,6 +346,7 @@ class Scenario:
                 scenario.patches.append(_patches(occ, scenario, rng))
         if root.has('mocap'):
             scenario.mocap = _mocap(root.section('mocap'), ['camera'] + [o.name for o in scenario.objects])
+        root.check_keys()
         return scenario
 
     # --- truth ----------------------------------------------------------------------------
@@ -373,6 +402,8 @@ def _inside(uv, model):
 
 def _camera_model(cam: _Section, base: Path, override):
     if override is not None:
+        # The bag's camera_info is what camera.info at camera.resolution made.
+        cam.asked.update(('info', 'resolution'))
         return override.validate()
     info = cam.text('info')
     path = (base / info)
@@ -477,7 +508,10 @@ def _primitive(shape: _Section) -> Mesh:
     import trimesh
     kind = shape.text('type', choices=('box', 'cylinder', 'sphere'))
     if kind == 'box':
-        m = trimesh.creation.box(extents=shape.vector('size_m', 3))
+        size = shape.vector('size_m', 3)
+        if not np.all(size > 0):
+            shape.fail('size_m', f'{size.tolist()} must be three positive lengths')
+        m = trimesh.creation.box(extents=size)
     elif kind == 'cylinder':
         m = trimesh.creation.cylinder(radius=shape.number('radius_m', positive=True),
                                       height=shape.number('length_m', positive=True),
@@ -507,7 +541,7 @@ def _object(s: _Section, base: Path, seed: int) -> SceneObject:
             tex = m.guard('id', marker_texture, obj.dictionary, m.number('id', integer=True, low=0),
                           m.number('size_m', positive=True), m.number('margin_cells', default=1.0, low=0))
             position = m.vector('position', 3)
-            T = make_transform(m.guard('rpy_deg', rotation_from_spec, m.data, position), position)
+            T = make_transform(m.rotation(position), position)
             mid = m.number('id', integer=True)
             if mid in obj.features:
                 m.fail('id', f'marker {mid} appears twice in the map')
@@ -575,7 +609,7 @@ def _map_markers(s: _Section, base: Path) -> list:
 
 def _boom(s: _Section, base: Path) -> Boom:
     offset = s.vector('offset_m', 3)
-    T = make_transform(s.guard('rpy_deg', rotation_from_spec, s.data, offset), offset)
+    T = make_transform(s.rotation(offset), offset)
     return Boom(_load_mesh_at(s, base), T, _color(s, 'color', [0.15, 0.15, 0.18]))
 
 

@@ -26,9 +26,14 @@ class TrajectoryError(ArTrackingError):
     """A waypoint list that cannot make a trajectory."""
 
 
+# The keys ``rotation_from_spec`` reads.
+ROTATION_KEYS = ('rpy_deg', 'quat_xyzw', 'look_at', 'up')
+WAYPOINT_KEYS = ('t_s', 'position') + ROTATION_KEYS
+
+
 def rotation_from_spec(spec: dict, position) -> np.ndarray:
     """R_world_frame from one of rpy_deg, quat_xyzw or look_at (+ up, default world z)."""
-    given = [k for k in ('rpy_deg', 'quat_xyzw', 'look_at') if k in spec]
+    given = [k for k in ROTATION_KEYS[:3] if k in spec]
     if len(given) > 1:
         raise TrajectoryError(f'give one orientation, not {given}')
     if not given:
@@ -83,6 +88,9 @@ class Trajectory:
         for k, wp in enumerate(waypoints):
             if not isinstance(wp, dict) or 't_s' not in wp or 'position' not in wp:
                 raise TrajectoryError(f'waypoint {k}: needs t_s and position')
+            unknown = sorted(set(map(str, wp)) - set(WAYPOINT_KEYS))
+            if unknown:
+                raise TrajectoryError(f'waypoint {k}: unknown key {unknown[0]!r} (a waypoint takes {", ".join(WAYPOINT_KEYS)})')
             times.append(float(wp['t_s']))
             positions.append(_vector(wp['position'], 3, f'waypoint {k} position'))
             try:
