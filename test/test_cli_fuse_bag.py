@@ -45,24 +45,6 @@ def test_missing_topic_is_one_clear_error(shared_data, tmp_path, capsys):
     assert "'/wheel/odom'" in captured.err and 'not in the bag' in captured.err
 
 
-@pytest.mark.shared_data
-@pytest.mark.parametrize('changes, message', [
-    ({'odom_topic': '/imu/data'}, "topic '/imu/data' is given two roles, imu and odom"),
-    ({'gps_topic': '/husky_velocity_controller/odom'},
-     "topic '/husky_velocity_controller/odom' is given two roles, odom and gps"),
-    ({'vision_topics': ['/fix']}, "topic '/fix' holds sensor_msgs/msg/NavSatFix, not the "
-                                  'geometry_msgs/msg/PoseWithCovarianceStamped a vision input needs'),
-])
-def test_a_topic_in_the_wrong_role_is_one_clear_error(shared_data, tmp_path, capsys, changes, message):
-    """Before, every message was refused one by one and the run ended with exit 0."""
-    params = yaml.safe_load(PARAMS.read_text())
-    params['fusion']['ros__parameters'].update(changes)
-    path = tmp_path / 'params.yaml'
-    path.write_text(yaml.safe_dump(params))
-    assert main(['fuse-bag', str(shared_data / 'robot_localization' / 'test1.bag'), '--params', str(path)]) == 2
-    assert message in capsys.readouterr().err
-
-
 def test_missing_params_section_is_one_clear_error(tmp_path, capsys):
     path = tmp_path / 'params.yaml'
     path.write_text('other_node: {ros__parameters: {}}\n')

@@ -8,10 +8,10 @@ segment: a spread above ``--drift-threshold-deg`` is reported as heading drift.
 """
 import numpy as np
 
-from ar_tracking.cli.fuse_bag import fuse_bag
 from ar_tracking.cli.main import number, png_path, print_json
 from ar_tracking.errors import ArTrackingError
 from ar_tracking.fusion.alignment import align_gps, heading_drift
+from ar_tracking.fusion.bag_replay import fuse_bag
 from ar_tracking.fusion.gps import Datum, check_fix
 from ar_tracking.fusion.params import load_params
 
