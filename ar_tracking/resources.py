@@ -3,6 +3,7 @@ from pathlib import Path
 
 from ar_tracking.errors import ArTrackingError
 
+PACKAGE = 'ar_tracking'
 _SOURCE_ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -13,7 +14,7 @@ def data_path(relative: str) -> Path:
         return candidate
     from ar_tracking.camera.camera_info_url import package_share
     try:
-        installed = package_share('ar_tracking') / relative
+        installed = package_share(PACKAGE) / relative
     except ArTrackingError as exc:
         raise ArTrackingError(f'{relative}: not in {_SOURCE_ROOT} and {exc}') from None
     if not installed.exists():

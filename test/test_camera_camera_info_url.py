@@ -4,7 +4,9 @@ from pathlib import Path
 import pytest
 
 from ar_tracking.camera.camera_info_url import resolve_camera_info_url
-from ar_tracking.camera.model import CameraModelError
+from ar_tracking.camera.model import CameraModelError, load_camera_yaml
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 def test_file_url_and_name_substitution():
@@ -25,11 +27,20 @@ def test_package_url_through_the_ament_index(monkeypatch, tmp_path):
     assert resolve_camera_info_url('package://my_cams/calib/cam.yaml') == tmp_path / 'share/my_cams/calib/cam.yaml'
 
 
+def test_this_packages_own_files_resolve_in_an_editable_install(monkeypatch, tmp_path):
+    """pip -e installs no share/ folder: package://ar_tracking/... is the checkout's file."""
+    monkeypatch.setenv('AMENT_PREFIX_PATH', str(tmp_path))
+    path = resolve_camera_info_url('package://ar_tracking/bags/cameras/sim_640x480.yaml')
+    assert path == REPO / 'bags/cameras/sim_640x480.yaml'
+    assert (load_camera_yaml(path).width, load_camera_yaml(path).height) == (640, 480)
+
+
 @pytest.mark.parametrize('url, match', [
     ('http://example.org/cam.yaml', 'only file://'),
     ('file://relative/cam.yaml', 'absolute path'),
     ('package://', 'package://PACKAGE'),
     ('package://no_such_package_here/cam.yaml', 'not found'),
+    ('package://ar_tracking/bags/cameras/nope.yaml', 'nope.yaml'),
 ])
 def test_refused_urls(monkeypatch, tmp_path, url, match):
     monkeypatch.setenv('AMENT_PREFIX_PATH', str(tmp_path))

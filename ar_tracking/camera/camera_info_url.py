@@ -4,6 +4,8 @@ import sys
 from pathlib import Path
 
 from ar_tracking.camera.model import CameraModelError
+from ar_tracking.errors import ArTrackingError
+from ar_tracking.resources import PACKAGE, data_path
 
 
 def ros_home() -> Path:
@@ -48,5 +50,11 @@ def resolve_camera_info_url(url: str, camera_name: str = 'camera') -> Path:
         package, _, relative = url[len('package://'):].partition('/')
         if not package or not relative:
             raise CameraModelError(f'camera_info_url {url!r}: expected package://PACKAGE/relative/path.yaml')
+        if package == PACKAGE:
+            # This package's own files where it is: an editable install (pip -e) installs no share/ folder.
+            try:
+                return data_path(relative)
+            except ArTrackingError as exc:
+                raise CameraModelError(f'camera_info_url {url!r}: {exc}') from None
         return package_share(package) / relative
     raise CameraModelError(f'camera_info_url {url!r}: only file:// and package:// URLs are supported')
