@@ -37,3 +37,6 @@ fusion:
     gps_in_main: outage
     outage_correction: true
     rejoin_time_constant_s: 1.0
+    initial_position: [0.0]   # one value: unknown (first vision pose or GPS)
+    datum: [0.0]              # one value: the first good fix
+    diagnostics_period_s: 1.0

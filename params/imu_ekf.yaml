@@ -15,3 +15,4 @@ imu_ekf:
     max_gap_s: 0.5
     # The fusion node estimates its own gyro bias: give it the rates as measured.
     publish_bias_corrected_rates: false
+    diagnostics_period_s: 1.0

@@ -11,6 +11,7 @@ marker_tracker:
     targets_file: ""               # e.g. params/markers/example_map.yaml
     image_is_rectified: false
     image_transport: raw           # or compressed
+    image_best_effort: false       # true: best-effort image subscription
     ambiguity_memory_frames: 10.0
     inlier_threshold_px: 3.0
     continuity_timeout_s: 0.5
@@ -22,6 +23,10 @@ marker_tracker:
     corner_floor_sigma_px: 0.0     # corner error the refinement's covariance leaves out: floor^2 I +
     corner_scale_sigma_px: 0.0     #   (scale + scale_inverse / side_px)^2 radial; simulator, edges: 0.045,
     corner_scale_inverse_px2: 0.0  #   0.02, 1.0 (see the README)
+    edge_offset_sigma_px: 0.0      # edge-line corner model (corner_refinement edges), 0: off
+    edge_offset_aligned_px: 0.0
+    edge_end_sigma_px: 0.0
+    edge_end_aligned_px: 0.0
     flow_max_frames: 3
     sync_slop_ms: 0.0
     sync_max_wait_ms: 200.0

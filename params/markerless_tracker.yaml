@@ -28,3 +28,5 @@ markerless_tracker:
     sync_max_wait_ms: 200.0
     publish_debug_image: false
     image_transport: raw
+    image_best_effort: false
+    diagnostics_period_s: 1.0

@@ -12,4 +12,8 @@ overlay:
     axes_length_m: 0.05
     show_hidden_edges: true
     measure_pairs: ['']              # e.g. ['tool:slot']
+    world_targets: ['']              # targets with a known world pose, drawn through the fused pose
+    world_target_poses: [0.0]        #   x y z qx qy qz qw per world target
+    world_target_sizes_m: [0.0]      #   outline size per world target
+    fused_max_age_ms: 50.0
     diagnostics_period_s: 1.0

@@ -91,6 +91,10 @@ def test_table_matches_the_scenario_truth(tmp_path, capfd):
     (['--only', 'loop_the_loop'], {}, 'unknown approach(es) loop_the_loop'),
     ([], {'duration_s': 30.0}, 'duration_s 30.0 is not in (0, 10'),
     ([], {'parameters': {'no_such_node': {'x': 1}}}, 'no node named no_such_node'),
+    ([], {'parameters': {'overlay': {'jpeg_quality': 50}}},
+     'approach straight_in: parameters for node overlay, which is left out (without: overlay)'),
+    ([], {'parameters': {'markerless_tracker': {'distanse_m': [0.5, 3.2]}}},
+     "approach straight_in: node markerless_tracker: unknown parameter 'distanse_m'; did you mean 'distance_m'?"),
 ])
 def test_bad_input_is_one_clear_error(tmp_path, capfd, argv, config, reason):
     code = main(['scenarios', '--config', _config(tmp_path, **config), '--out', str(tmp_path / 'out')] + argv)

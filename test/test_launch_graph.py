@@ -67,6 +67,11 @@ BAD_GRAPHS = [
     ('parameter of no ROS type', {'nodes': [{'executable': 'relay', 'parameters': {'x': {'a': 1}}}]},
      'parameter x ='),
     ('mixed list parameter', {'nodes': [{'executable': 'relay', 'parameters': {'x': [1, 'a']}}]}, 'parameter x ='),
+    ('misspelt parameter', {'nodes': [{'executable': 'relay', 'parameters': {'qos_dept': 3}}]},
+     "node relay: unknown parameter 'qos_dept'; did you mean 'qos_depth'?"),
+    ('parameter the node lacks', {'nodes': [{'executable': 'relay', 'parameters': {'frame_rate_hz': 30.0}}]},
+     "node relay: unknown parameter 'frame_rate_hz'; known to relay: diagnostics_period_s, message_type, qos_depth, "
+     'reliable, start_type_description_service, use_sim_time'),
     ('bad remap', {'nodes': [{'executable': 'relay', 'remaps': {'input': 'a b'}}]}, "remap 'input' -> 'a b'"),
     ('respawn not a bool', {'nodes': [{'executable': 'relay', 'respawn': 'yes'}]}, 'respawn must be true or false'),
     ('negative delay', {'nodes': [{'executable': 'relay', 'respawn_delay': -1}]}, 'respawn_delay must be'),
@@ -140,7 +145,17 @@ def test_the_stack_graph_loads_once_every_node_has_its_param_file():
 
 def test_dirname_in_parameter_strings_is_the_graph_folder(tmp_path):
     from ar_tracking.launch.graph import load_graph
-    (tmp_path / 'g.yaml').write_text(
-        'nodes:\n  - executable: relay\n    parameters: {message_type: "$(dirname)/x", n: 3, l: ["$(dirname)/a"]}\n')
+    (tmp_path / 'g.yaml').write_text('nodes:\n  - executable: markerless_tracker\n    parameters: '
+                                     '{cache_dir: "$(dirname)/x", detect_budget: 3, model_files: ["$(dirname)/a"]}\n')
     spec = load_graph(tmp_path / 'g.yaml').nodes[0]
-    assert spec.parameters == {'message_type': f'{tmp_path.resolve()}/x', 'n': 3, 'l': [f'{tmp_path.resolve()}/a']}
+    assert spec.parameters == {'cache_dir': f'{tmp_path.resolve()}/x', 'detect_budget': 3,
+                               'model_files': [f'{tmp_path.resolve()}/a']}
+
+
+def test_rclpy_s_own_parameters_and_any_of_another_package_s_node_pass(tmp_path, monkeypatch):
+    (tmp_path / 'outside_node.py').write_text('def main():\n    pass\n')
+    monkeypatch.syspath_prepend(str(tmp_path))
+    graph = write(tmp_path, {'nodes': [
+        {'executable': 'relay', 'parameters': {'use_sim_time': True}},
+        {'executable': 'outside_node:main', 'name': 'outside', 'parameters': {'anything': 1}}]})
+    assert [n.parameters for n in load_graph(graph).nodes] == [{'use_sim_time': True}, {'anything': 1}]

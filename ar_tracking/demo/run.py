@@ -20,7 +20,7 @@ from tqdm import tqdm
 
 from ar_tracking.bag import open_bag
 from ar_tracking.evaluation.trajectory import Trajectory
-from ar_tracking.launch.graph import GraphError, load_graph
+from ar_tracking.launch.graph import GraphError, check_parameters, load_graph
 from ar_tracking.launch.in_process import node_class
 from ar_tracking.testing.replay import Replay
 from ar_tracking.testing.ros_domain import claim_free_domain
@@ -119,5 +119,10 @@ def graph_with_parameters(graph, parameters: dict, without=()) -> list:
     unknown = sorted((set(parameters) | set(without)) - set(by_name))
     if unknown:
         raise GraphError(f'{graph.path}: no node named {", ".join(unknown)} (nodes: {", ".join(by_name)})')
-    return [dataclasses.replace(spec, parameters={**spec.parameters, **parameters.get(spec.name, {})})
+    left_out = sorted(set(parameters) & set(without))
+    if left_out:
+        raise GraphError(f'parameters for node {", ".join(left_out)}, which is left out '
+                         f'(without: {", ".join(without)})')
+    return [dataclasses.replace(spec, parameters={**spec.parameters, **check_parameters(
+                spec.executable, parameters.get(spec.name, {}), f'node {spec.name}')})
             for spec in graph.nodes if spec.name not in without]

@@ -18,7 +18,7 @@ from ar_tracking.demo import report
 from ar_tracking.demo.run import graph_with_parameters, run_graph_over_bag
 from ar_tracking.errors import ArTrackingError, read_yaml
 from ar_tracking.evaluation.trajectory import write_tum
-from ar_tracking.launch.graph import load_graph
+from ar_tracking.launch.graph import GraphError, load_graph
 from ar_tracking.sim.bag_output import write_bag
 from ar_tracking.sim.scenario import Scenario, ScenarioError
 
@@ -80,8 +80,14 @@ def load_config(path) -> ScenariosConfig:
     if not isinstance(without, list) or not all(isinstance(n, str) for n in without):
         raise ScenariosConfigError(f'{path}: without: expected a list of node names')
     graph = load_graph(path.parent / document['graph'])
+    # Here, not once the approaches before it have been simulated: a node the graph lacks, an override for a node
+    # left out, a parameter the node does not declare.
+    graph_with_parameters(graph, {}, without)
     for approach in approaches:
-        graph_with_parameters(graph, approach.parameters, without)   # a node the graph lacks fails here, not later
+        try:
+            graph_with_parameters(graph, approach.parameters, without)
+        except GraphError as exc:
+            raise ScenariosConfigError(f'{path}: approach {approach.name}: {exc}') from None
     return ScenariosConfig(path, graph.path, list(document['inputs']),
                            list(document['target_topics']), str(document['fused_topic']), dict(document['targets']),
                            approaches, without)

@@ -11,9 +11,10 @@
         respawn: false               # --processes: restart the node when it exits
         respawn_delay: 1.0           # seconds before the restart
 
-A mistake (unknown key or executable, missing or malformed parameter file, invalid or
+A mistake (unknown key, executable or parameter, missing or malformed parameter file, invalid or
 duplicate name) is one GraphError naming the graph file and the node, raised before any node starts.
 """
+import difflib
 import importlib.metadata
 import importlib.util
 import math
@@ -24,6 +25,7 @@ from pathlib import Path
 import yaml
 
 from ar_tracking.errors import ArTrackingError, read_yaml
+from ar_tracking.resources import data_path
 
 NODE_KEYS = {'executable', 'name', 'namespace', 'param_files', 'parameters', 'remaps', 'respawn', 'respawn_delay'}
 # ROS 2 name rules (rcl_validate_node_name, rmw_validate_namespace), without the length limits.
@@ -31,6 +33,8 @@ NODE_NAME = re.compile(r'^[A-Za-z_][A-Za-z0-9_]*$')
 NAMESPACE = re.compile(r'^/$|^(/[A-Za-z_][A-Za-z0-9_]*)+$')
 TOPIC = re.compile(r'^(~/?|/)?[A-Za-z_{][A-Za-z0-9_{}~]*(/[A-Za-z_{][A-Za-z0-9_{}]*)*$')
 ENTRY_POINT = re.compile(r'^[A-Za-z_][\w.]*:[A-Za-z_]\w*$')
+# rclpy declares these on every node itself.
+ROS_NODE_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'})
 
 
 class GraphError(ArTrackingError):
@@ -116,24 +120,27 @@ def resolve_executable(name: str, scripts: dict | None = None) -> Executable:
     return Executable(name, entry_point)
 
 
-def check_param_file(path: Path) -> None:
-    """A ROS parameter file: a mapping of node names (or /**) to {ros__parameters: {...}}."""
+def check_param_file(path: Path) -> set:
+    """A ROS parameter file: a mapping of node names (or /**) to {ros__parameters: {...}}; the names it sets."""
     if not path.is_file():
         raise GraphError(f'parameter file {path} not found')
     document = read_yaml(path, GraphError, 'parameter file')
     if not isinstance(document, dict) or not document:
         raise GraphError(f'parameter file {path}: expected "<node name or /**>: ros__parameters: ..." at the top')
+    names = set()
 
     def check(tree, where):
         for key, value in tree.items():
             if key == 'ros__parameters':
                 if not isinstance(value, dict):
                     raise GraphError(f'parameter file {path}: {where}ros__parameters must be a mapping')
+                names.update(value)
             elif isinstance(value, dict):
                 check(value, f'{where}{key}/')
             else:
                 raise GraphError(f'parameter file {path}: {where}{key} has no ros__parameters')
     check(document, '')
+    return names
 
 
 def _is_parameter_value(value) -> bool:
@@ -173,8 +180,8 @@ def _node_spec(entry, index: int, folder: Path, scripts: dict) -> NodeSpec:
         raise GraphError(f'{where}: respawn_delay must be a number of seconds >= 0, got {delay!r}')
     return NodeSpec(executable, name, _namespace(entry.get('namespace', '/'), where),
                     _param_files(entry.get('param_files', []), folder, where),
-                    _substitute(_parameters(entry.get('parameters', {}), where), folder), _remaps(entry.get('remaps', {}), where),
-                    respawn, float(delay))
+                    _substitute(check_parameters(executable, entry.get('parameters', {}), where), folder),
+                    _remaps(entry.get('remaps', {}), where), respawn, float(delay))
 
 
 def _substitute(parameters: dict, folder: Path) -> dict:
@@ -207,13 +214,31 @@ def _param_files(param_files, folder: Path, where: str) -> tuple:
     return paths
 
 
-def _parameters(parameters, where: str) -> dict:
+def node_parameters(executable: Executable) -> frozenset | None:
+    """Every parameter one of the package's nodes declares: rclpy's and the keys of its shipped
+    params/<node>.yaml, which lists them all (test_nodes_common holds each node to its file). None for
+    another package's executable, which ships no such file."""
+    package, _, node = executable.module.rpartition('.')
+    if package != 'ar_tracking.nodes':
+        return None
+    return ROS_NODE_PARAMETERS | check_param_file(data_path(f'params/{node}.yaml'))
+
+
+def check_parameters(executable: Executable, parameters, where: str) -> dict:
+    """``parameters`` for a node of ``executable``: ROS parameter values, under names the node declares (rcl
+    hands a node every name given; one it does not declare is never read and its default stays in place)."""
     if not isinstance(parameters, dict) or not all(isinstance(k, str) for k in parameters):
         raise GraphError(f'{where}: parameters must be a mapping name -> value')
     for key, value in parameters.items():
         if not _is_parameter_value(value):
             raise GraphError(f'{where}: parameter {key} = {value!r}: a ROS parameter is a bool, int, float, '
                              'string or a non-empty list of one of those')
+    known = node_parameters(executable)
+    for key in () if known is None else parameters:
+        if key not in known:
+            close = difflib.get_close_matches(key, sorted(known), n=1)
+            hint = f'did you mean {close[0]!r}?' if close else f'known to {executable.name}: {", ".join(sorted(known))}'
+            raise GraphError(f'{where}: unknown parameter {key!r}; {hint}')
     return dict(parameters)
 
 
