@@ -82,9 +82,24 @@ def test_info_of_a_missing_bag(tmp_path, capsys):
     assert code == 2 and out == '' and f'no bag at {tmp_path / "nothing"}' in err
 
 
-def test_play_with_a_bad_rate_fails_before_starting_ros(tmp_path, capsys):
-    code, out, err = run_cli(capsys, 'play', str(tmp_path), '--rate', 'fast')
-    assert code == 2 and "rate 'fast' is neither a number nor 'max'" in err
+BAD_PLAY = [
+    # (what is wrong, options, the one error line)
+    ('rate', ['--rate', 'fast'], "ar-tracking bag: error: rate 'fast' is neither a number nor 'max'"),
+    ('paused with no terminal to resume it', ['--start-paused'],
+     'ar-tracking bag: error: --start-paused: stdin is not a terminal, so no key can resume playback; '
+     'play on a terminal or without --start-paused'),
+]
+
+
+@pytest.mark.parametrize('what, options, line', BAD_PLAY, ids=[b[0] for b in BAD_PLAY])
+def test_bad_play_options_fail_before_starting_ros(tmp_path, what, options, line):
+    with BagWriter(tmp_path / 'bag') as bag:
+        bag.add_topic('/chatter', 'std_msgs/msg/String')
+        bag.write('/chatter', 10**9, String(data='hello'))
+    # stdin not a terminal, as under cron, CI or a pipe.
+    result = subprocess.run([*CLI, 'play', str(tmp_path / 'bag'), *options], stdin=subprocess.DEVNULL,
+                            capture_output=True, text=True, timeout=60)
+    assert (result.returncode, result.stdout, result.stderr) == (2, '', line + '\n')
 
 
 def source_bag(path: Path) -> dict:

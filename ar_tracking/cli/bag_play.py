@@ -8,6 +8,7 @@ from tqdm import tqdm
 
 from ar_tracking.bag.playback import parse_rate, parse_remaps
 from ar_tracking.cli.main import number, print_json
+from ar_tracking.errors import ArTrackingError
 
 DEFAULT_CLOCK_HZ = 40.0
 
@@ -55,6 +56,10 @@ def _keypresses():
 def run(args) -> int:
     rate = parse_rate(args.rate)
     remaps = parse_remaps(args.remap)
+    if args.start_paused and not sys.stdin.isatty():
+        # Space on a terminal is the only way to resume: paused without one, playback would wait forever.
+        raise ArTrackingError('--start-paused: stdin is not a terminal, so no key can resume playback; '
+                              'play on a terminal or without --start-paused')
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.parameter import Parameter
