@@ -134,6 +134,21 @@ def test_a_node_that_dies_is_reported_and_stops_the_graph(tmp_path, probe):
 
 
 @pytest.mark.ros
+def test_a_node_that_fails_to_start_in_process_is_named_in_the_json_summary(tmp_path):
+    graph = two_relays(tmp_path, parameters={'message_type': 'no_pkg/msg/X'})
+    result = subprocess.run(AR_TRACKING + ['launch', str(graph), '--json'], capture_output=True, text=True,
+                            timeout=60)
+    assert result.returncode == 2, result.stderr
+    summary = json.loads(result.stdout)
+    assert (summary['mode'], summary['exit_code']) == ('in_process', 2)
+    assert [n['name'] for n in summary['nodes']] == ['/t/relay_a', '/t/relay_b']
+    assert summary['failed']['name'] == '/t/relay_b'
+    assert "message_type: 'no_pkg/msg/X' is not a message type" in summary['failed']['reason']
+    errors = [line for line in result.stderr.splitlines() if 'error' in line]
+    assert errors == [f"ar-tracking launch: error: /t/relay_b failed to start: {summary['failed']['reason']}"]
+
+
+@pytest.mark.ros
 def test_a_respawn_node_is_restarted_and_the_graph_keeps_flowing(tmp_path, probe):
     launcher = Launcher(two_relays(tmp_path, respawn=True, respawn_delay=0.2), '--processes', '--json')
     launcher.wait_for(lambda: probe(1), 'messages through both relays')

@@ -32,12 +32,12 @@ def node_command(spec) -> list:
 def run(args) -> int:
     from ar_tracking.cli.main import print_json
     graph = load_graph(args.graph)
-    mode = 'processes' if args.processes else 'in_process'
     nodes = [{'name': spec.fqn, 'executable': spec.executable.name, 'command': node_command(spec)}
              for spec in graph.nodes]
+    summary = {'graph': str(graph.path), 'mode': 'processes' if args.processes else 'in_process', 'nodes': nodes}
     if args.dry_run:
         if args.json:
-            print_json({'graph': str(graph.path), 'mode': mode, 'nodes': nodes})
+            print_json(summary)
         else:
             for node in nodes:
                 print(shlex.join(node['command']))
@@ -49,8 +49,14 @@ def run(args) -> int:
         for node, state in zip(nodes, supervisor.summary()):
             node.update(state)
     else:
-        from ar_tracking.launch.in_process import run_in_process
-        code = run_in_process(graph)
+        from ar_tracking.launch.in_process import NodeStartError, run_in_process
+        try:
+            code = run_in_process(graph)
+        except NodeStartError as exc:
+            if args.json:
+                # main() then reports the error on stderr and exits 2.
+                print_json({**summary, 'exit_code': 2, 'failed': {'name': exc.node, 'reason': exc.reason}})
+            raise
     if args.json:
-        print_json({'graph': str(graph.path), 'mode': mode, 'exit_code': code, 'nodes': nodes})
+        print_json({**summary, 'exit_code': code})
     return code

@@ -18,6 +18,14 @@ from ar_tracking.errors import ArTrackingError
 from ar_tracking.launch.graph import Executable, GraphError
 
 
+class NodeStartError(GraphError):
+    """A node of the graph refused its configuration as it was built (the nodes before it had started)."""
+
+    def __init__(self, node: str, reason: str):
+        super().__init__(f'{node} failed to start: {reason}')
+        self.node, self.reason = node, reason
+
+
 def node_class(executable: Executable) -> type:
     """The one Node subclass defined in the entry point's module (``main`` is ``run_node(ThatClass)``)."""
     try:
@@ -54,7 +62,7 @@ def run_in_process(graph, log=None) -> int:
                 node = cls(cli_args=spec.ros_args())
             except (ArTrackingError, ParameterException, NameValidationException) as exc:
                 # Configuration the graph got wrong (a parameter's type or range, a remapped name).
-                raise GraphError(f'{spec.fqn} failed to start: {exc}'.replace('\n', ' ')) from None
+                raise NodeStartError(spec.fqn, str(exc).replace('\n', ' ')) from None
             nodes.append(node)
             executor.add_node(node)
             log(f'started {node.get_fully_qualified_name()} ({cls.__name__})')
