@@ -1,5 +1,6 @@
 """HALCON division model -> plumb_bob, checked against the division formula written out here."""
 import json
+import re
 
 import numpy as np
 import pytest
@@ -55,6 +56,21 @@ def test_thesis_vector_fits_plumb_bob_to_a_small_fraction_of_a_pixel(tmp_path, c
     (dict(cx=float('nan')), r'principal point \(nan, 287.856\) is not finite'),
     (dict(focus=float('inf')), 'focus, sx and sy must be finite'),
     (dict(width=1, height=1), 'image size 1x1 is smaller than 8x8 px'),
+    # Units HALCON does not use: each value 1000x or 1e6x off.
+    (dict(focus=4.67588), re.escape('HALCON focus 4.67588 m is no focal length (0.0001 to 2 m): HALCON gives focus '
+                                    'in metres; 4.67588 mm is 0.00467588')),
+    (dict(focus=4675.88), re.escape('HALCON focus 4675.88 m is no focal length (0.0001 to 2 m): HALCON gives focus '
+                                    'in metres; 4675.88 um is 0.00467588')),
+    (dict(sx=5.88274), re.escape('HALCON sx 5.88274 m is no pixel width (5e-07 to 0.0001 m): HALCON gives sx in '
+                                 'metres; 5.88274 um is 5.88274e-06')),
+    (dict(sy=0.0055), re.escape('HALCON sy 0.0055 m is no pixel height (5e-07 to 0.0001 m): HALCON gives sy in '
+                                'metres; 0.0055 mm is 5.5e-06')),
+    # Each value in range, the camera still absurd: a 1.5 mm lens given in mm; pixels as large as the lens is long.
+    (dict(focus=1.5), re.escape('HALCON focus / sx = 1.5 / 5.88274e-06 = 2.55e+05 px is no focal length (10 to '
+                                '100000 px): HALCON gives focus and sx in metres; a focus of 1.5 mm is 0.0015')),
+    (dict(focus=2e-4, sx=5e-5), re.escape('HALCON focus / sx = 0.0002 / 5e-05 = 4 px is no focal length (10 to '
+                                          '100000 px): HALCON gives focus and sx in metres')),
+    (dict(focus=0.5, sx=1e-5, sy=1e-6), re.escape('HALCON focus / sy = 0.5 / 1e-06 = 5e+05 px is no focal length')),
 ])
 def test_bad_parameters(change, match):
     params = {**THESIS, **change}

@@ -20,6 +20,17 @@ GRID_STEP_PX = 4
 MAX_SAMPLES = 250_000
 # The plumb_bob fit has 9 unknowns; an image this small (px a side) already gives it 16 samples.
 MIN_SIZE_PX = 8
+# What real cameras span, in HALCON's unit, metres: a value in mm or um taken as metres lands 1000x or more
+# outside. Focus: 0.1 mm (wafer-level camera modules) to 2 m (the longest telephoto lenses). Sx, Sy: 0.5 um (the
+# smallest phone-sensor pixels, at the diffraction limit) to 100 um (microbolometer pixels are 12-50 um).
+PLAUSIBLE_M = {'focus_m': ('focus', 'focal length', 1e-4, 2.0),
+               'sx_m': ('sx', 'pixel width', 5e-7, 1e-4),
+               'sy_m': ('sy', 'pixel height', 5e-7, 1e-4)}
+# Focus / pixel size, the focal length in pixels: from 10 px (a 95 deg lens on an 80 px wide thermal sensor has
+# 36) to 1e5 px (an 800 mm telephoto on 8 um pixels). It catches what the ranges above let through: a 1-2 mm
+# lens given in mm, 1-2 "m", is over 1e5 px on any pixel under 10 um.
+FOCAL_PX = (10.0, 1e5)
+MISTAKEN_UNITS = (('mm', 1e-3), ('um', 1e-6))
 
 
 @dataclass(frozen=True)
@@ -39,6 +50,21 @@ class HalconDivision:
                 raise CalibrationError(f'HALCON {name} = {getattr(self, name)} is not positive')
         if not np.all(np.isfinite([self.focus_m, self.sx_m, self.sy_m])):
             raise CalibrationError('HALCON focus, sx and sy must be finite')
+        for field, (name, what, low, high) in PLAUSIBLE_M.items():
+            value = getattr(self, field)
+            if not low <= value <= high:
+                hint = next((f'; {value:g} {unit} is {value * scale:g}' for unit, scale in MISTAKEN_UNITS
+                             if low <= value * scale <= high), '')
+                raise CalibrationError(f'HALCON {name} {value:g} m is no {what} ({low:g} to {high:g} m): '
+                                       f'HALCON gives {name} in metres{hint}')
+        for name, size in (('sx', self.sx_m), ('sy', self.sy_m)):
+            focal_px = self.focus_m / size
+            if not FOCAL_PX[0] <= focal_px <= FOCAL_PX[1]:
+                raise CalibrationError(
+                    f'HALCON focus / {name} = {self.focus_m:g} / {size:g} = {focal_px:.3g} px is no focal length '
+                    f'({FOCAL_PX[0]:g} to {FOCAL_PX[1]:g} px): HALCON gives focus and {name} in metres'
+                    + (f'; a focus of {self.focus_m:g} mm is {self.focus_m * 1e-3:g}'
+                       if FOCAL_PX[0] <= focal_px * 1e-3 <= FOCAL_PX[1] else ''))
         if self.width < MIN_SIZE_PX or self.height < MIN_SIZE_PX:
             raise CalibrationError(f'HALCON image size {self.width}x{self.height} is smaller than '
                                    f'{MIN_SIZE_PX}x{MIN_SIZE_PX} px')
