@@ -8,6 +8,7 @@ import trimesh
 
 from ar_tracking.camera.model import CameraModel, save_camera_yaml
 from ar_tracking.cli.main import main
+from ar_tracking.cli.track_model import read_init_poses
 from ar_tracking.geometry.transforms import make_transform, matrix_from_rpy
 from ar_tracking.markerless.scenes import SceneObject, box_mesh, render_frame, textured_background
 
@@ -30,6 +31,8 @@ def scene(tmp_path):
     init[:3, 3] += [0.004, -0.003, 0.01]
     (tmp_path / 'init.txt').write_text(' '.join(f'{v:.9f}' for v in init.reshape(-1)))
     (tmp_path / 'init_nan.txt').write_text('1 0 0 nan  0 1 0 0  0 0 1 1  0 0 0 1')
+    (tmp_path / 'init_scaled.txt').write_text('2 0 0 0  0 1 0 0  0 0 1 1  0 0 0 1')
+    (tmp_path / 'init_mirrored.txt').write_text('-1 0 0 0  0 1 0 0  0 0 1 1  0 0 0 1')
     return tmp_path, truth
 
 
@@ -58,6 +61,9 @@ def test_json_with_init_pose(scene, capsys):
     (['--cache-dir', '/proc/no-such-folder'], '/proc/no-such-folder: cannot make the cache folder of trained views'),
     (['--init-pose', '/nonexistent/init.txt'], 'cannot read the initial pose'),
     (['--init-pose', '{folder}/init_nan.txt'], 'init_nan.txt: the initial pose must be finite numbers'),
+    (['--init-pose', '{folder}/init_scaled.txt'],
+     'init_scaled.txt: the rotation block (upper-left 3x3) is not a rotation: it must be orthonormal with det +1'),
+    (['--init-pose', '{folder}/init_mirrored.txt'], 'init_mirrored.txt: the rotation block (upper-left 3x3) is not'),
     (['--camera', '{folder}/frame0.png'], 'frame0.png: cannot read camera calibration (not a text file'),
     # Refused by the argument parser, naming the option.
     (['--min-score', '2'], 'argument --min-score: 2 is not in [0, 1]'),
@@ -78,6 +84,15 @@ def test_bad_input_exits_with_one_line(scene, capsys, extra, message):
     assert code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert message in err[-1]
+
+
+@pytest.mark.parametrize('digits', [6, 9])
+def test_an_init_pose_printed_with_few_digits_is_a_rotation(tmp_path, digits):
+    T = make_transform(matrix_from_rpy(0.5, -1.1, 2.9), [0.1, -0.2, 1.5])
+    path = tmp_path / 'init.txt'
+    path.write_text(' '.join(f'{v:.{digits}g}' for v in T.reshape(-1)))
+    (pose,) = read_init_poses(path, 1)
+    np.testing.assert_allclose(pose, T, atol=10.0 ** -digits)
 
 
 @pytest.mark.parametrize('x, y', [(2.5, 0.0), (-5.0, 0.0), (0.0, 3.0)], ids=['right', 'left', 'below'])

@@ -9,6 +9,12 @@ import numpy as np
 from ar_tracking.cli.main import number
 from ar_tracking.errors import ArTrackingError
 
+# How far R^T R of an initial pose may be from the identity. A 4x4 printed with 6 significant digits
+# rounds each entry by up to 5e-7, which moves R^T R by up to about 3e-6; a rotation block that is not
+# one (a scale, a shear, a transposed or mistyped entry) is off by orders more. The tracker refines from
+# the pose as given, so a looser one would start it from a distorted model.
+INIT_ROTATION_TOLERANCE = 1e-4
+
 
 def add_arguments(parser) -> None:
     from ar_tracking.markerless.detect import DETECT_MAX_FALSE_ALARM, DETECT_MIN_SCORE, PoseRange
@@ -81,6 +87,14 @@ def read_init_poses(path, count: int) -> list:
     poses = values.reshape(-1, 4, 4)
     if not np.allclose(poses[:, 3], [0, 0, 0, 1]):
         raise ArTrackingError(f'{path}: the last row of a 4x4 pose must be 0 0 0 1')
+    for k, R in enumerate(poses[:, :3, :3]):
+        gram_error = float(np.max(np.abs(R.T @ R - np.eye(3))))
+        det = float(np.linalg.det(R))
+        if gram_error > INIT_ROTATION_TOLERANCE or det <= 0:
+            which = f'pose {k + 1}: ' if len(poses) > 1 else ''
+            raise ArTrackingError(f'{path}: {which}the rotation block (upper-left 3x3) is not a rotation: it must be '
+                                  f'orthonormal with det +1, R^T R is off the identity by {gram_error:.3g} '
+                                  f'(at most {INIT_ROTATION_TOLERANCE:g}), det {det:.6g}')
     return [poses[min(k, len(poses) - 1)] for k in range(count)]
 
 
