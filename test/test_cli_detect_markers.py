@@ -41,6 +41,26 @@ def test_pose_and_covariance_with_camera(tmp_path, capsys):
     assert np.all(np.linalg.eigvalsh(np.array(detection['pose']['covariance'])) > 0)
 
 
+def test_markers_sharing_an_id_each_get_their_own_pose(tmp_path, capsys):
+    """A sheet of one tag printed twice: one pose per marker, each its own (they all had one target's)."""
+    camera = CameraModel.from_intrinsics(640, 480, 600.0, 600.0, 319.5, 239.5)
+    save_camera_yaml(camera, tmp_path / 'cam.yaml')
+    truths = [make_transform(matrix_from_rpy(np.pi + 0.2, 0.1, 0.3), [-0.15, 0.02, 0.9]),
+              make_transform(matrix_from_rpy(np.pi - 0.3, -0.2, -0.5), [0.16, -0.05, 1.1])]
+    image = MarkerRenderer(camera).render(get_dictionary('DICT_4X4_50'), [PlacedMarker(3, 0.1, T) for T in truths])
+    cv2.imwrite(str(tmp_path / 'sheet.png'), image)
+    assert main(['detect-markers', str(tmp_path / 'sheet.png'), '--dictionary', 'DICT_4X4_50',
+                 '--camera', str(tmp_path / 'cam.yaml'), '--size', '0.1', '--json']) == 0
+    detections = json.loads(capsys.readouterr().out)['images'][0]['detections']
+    assert [d['id'] for d in detections] == [3, 3]
+    for d in detections:
+        T_est = np.array(d['pose']['T_camera_marker'])
+        nearest = min(truths, key=lambda T: np.linalg.norm(T[:3, 3] - T_est[:3, 3]))
+        assert np.linalg.norm(T_est[:3, 3] - nearest[:3, 3]) < 0.005 * nearest[2, 3]
+    positions = [np.array(d['pose']['T_camera_marker'])[:3, 3] for d in detections]
+    assert np.linalg.norm(positions[0] - positions[1]) > 0.2
+
+
 @pytest.mark.parametrize('extra, message', [
     (['--dictionary', 'DICT_9X9_1'], 'unknown marker dictionary'),
     (['--dictionary', 'DICT_4X4_50', '--size', '0.1'], '--camera and --size go together'),

@@ -139,3 +139,18 @@ def test_degenerate_corners_give_no_pose_and_leave_the_others():
     assert [t.name for t in result.targets] == ['marker_2']
     assert np.allclose(result.targets[0].T_camera_target[:3, 3], [0.0, 0.0, 0.75], atol=1e-3)
     assert [(t.name, t.state) for t in result.unseen] == [('marker_1', 'searching')]
+
+
+def test_an_id_seen_twice_in_a_frame_locates_no_target():
+    """Two markers with one id (a second print, a reflection): either could be the target, so neither is taken
+    (the last one decoded was, silently); the frame's other markers are located as usual."""
+    from ar_tracking.camera.model import CameraModel
+    from ar_tracking.markers.detect import Detection
+    camera = CameraModel.from_intrinsics(640, 480, 600.0, 600.0, 319.5, 239.5)
+    tracker = MarkerTracker(TrackerConfig(default_size_m=0.1, marker_ids=(1, 2)))
+    square = np.array([[280.0, 200.0], [360.0, 200.0], [360.0, 280.0], [280.0, 280.0]])
+    detections = [Detection(1, square - 150), Detection(2, square), Detection(1, square + 120)]
+    result = tracker.process_detections(np.zeros((480, 640), np.uint8), detections, tracker.pinhole_for(camera), 1)
+    assert result.duplicate_ids == [1]
+    assert [t.name for t in result.targets] == ['marker_2']
+    assert [(t.name, t.state) for t in result.unseen] == [('marker_1', 'searching')]

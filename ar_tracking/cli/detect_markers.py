@@ -8,7 +8,7 @@ from ar_tracking.camera.model import load_camera_yaml
 from ar_tracking.cli.main import number, print_json
 from ar_tracking.errors import ArTrackingError
 from ar_tracking.markers.detect import BACKENDS
-from ar_tracking.markers.tracker import MarkerTracker, TrackerConfig, single_marker_name
+from ar_tracking.markers.tracker import MarkerTracker, TrackerConfig
 
 
 def add_arguments(parser) -> None:
@@ -58,14 +58,15 @@ def detect_one(tracker: MarkerTracker, image, camera, name: str) -> list[dict]:
     if (camera.width, camera.height) != (image.shape[1], image.shape[0]):
         raise ArTrackingError(f'{name}: image is {image.shape[1]}x{image.shape[0]} but the camera is '
                               f'{camera.width}x{camera.height}')
-    tracker.reset()  # the images are not a sequence: no history from one to the next
-    result = tracker.process(image, camera, 0)
-    poses = {t.name: t for t in result.targets}
+    pinhole = tracker.pinhole_for(camera)
+    gray, detections = tracker.detect(image, pinhole)
     out = []
-    for d in result.detections:
+    for d in detections:
+        # One detection at a time: the tracker keeps one target per id, which would give markers sharing an id
+        # (a sheet of one tag printed many times) one pose; and the images are not a sequence.
+        tracker.reset()
         entry = _detection_json(d)
-        target = poses.get(single_marker_name(d.marker_id))
-        if target is not None:
+        for target in tracker.process_detections(gray, [d], pinhole, 0).targets:
             entry['pose'] = {'T_camera_marker': target.T_camera_target.tolist(),
                              'covariance': target.covariance.tolist()}
         out.append(entry)

@@ -4,6 +4,7 @@ The node and the CLI both drive this class; it holds the per-target history used
 disambiguation (``IppeBranches``) and the corner noise used for the covariance.
 """
 import math
+from collections import Counter
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -106,6 +107,8 @@ class FrameResult:
     # Every configured target not located in this frame (no pose): 'searching' before its
     # first sight, 'lost' after. targets + unseen is the complete set of the frame.
     unseen: list = field(default_factory=list)
+    # Ids decoded more than once in the frame, which no target takes: which of the markers is the target's?
+    duplicate_ids: list = field(default_factory=list)
 
     @property
     def all_targets(self) -> list:
@@ -199,8 +202,12 @@ class MarkerTracker:
     def process_detections(self, gray, detections: list[Detection], pinhole: IdealPinhole,
                            stamp_ns: int) -> FrameResult:
         unknown, known, grouped = [], [], {}
+        seen = Counter(d.marker_id for d in detections)
+        duplicates = sorted(i for i, n in seen.items() if n > 1)
         for d in detections:
             target = self.target_of(d.marker_id)
+            if seen[d.marker_id] > 1:
+                continue
             if target is None:
                 unknown.append(d)
             else:
@@ -217,7 +224,7 @@ class MarkerTracker:
         pairs, active = self.tools.update({t.name: t.T_camera_target for t in tracked})
         return FrameResult(targets=tracked, detections=everything, unknown_ids=sorted({d.marker_id for d in unknown}),
                            outlier_ids=outliers, pairs=pairs, tools_active=active,
-                           unseen=self._unseen(tracked, stamp_ns))
+                           unseen=self._unseen(tracked, stamp_ns), duplicate_ids=duplicates)
 
     def _unseen(self, tracked: list[TrackedTarget], stamp_ns: int) -> list[TrackedTarget]:
         located = {t.name for t in tracked}

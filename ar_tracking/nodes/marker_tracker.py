@@ -193,6 +193,9 @@ class MarkerTrackerNode(DiagnosedNode):
                 self.reject('unknown_id', f'marker ids {result.unknown_ids} belong to no configured target')
             else:
                 self.counts['unknown_ids_ignored'] += len(result.unknown_ids)
+        if result.duplicate_ids:
+            self.reject('duplicate_id', f'marker ids {result.duplicate_ids} seen more than once in one frame: '
+                                        'not used (which of them is the target?)')
         for target in result.targets:
             pub = self._pose_pubs.get(target.name)
             if pub is None:
