@@ -42,8 +42,10 @@ def test_json_with_init_pose(scene, capsys):
                  str(folder / 'cam.yaml'), '--images', str(folder / 'frame*.png'), '--init-pose',
                  str(folder / 'init.txt'), '--json'])
     assert code == 0
-    document = json.loads(capsys.readouterr().out)
+    out, err = capsys.readouterr()
+    document = json.loads(out)
     assert [f['index'] for f in document['frames']] == [0, 1, 2]
+    assert 'tracking: 100%' in err and '3/3' in err
     for frame, T in zip(document['frames'], truth):
         (obj,) = frame['objects']
         assert obj['name'] == 'box' and obj['state'] == 'tracking' and 0.5 < obj['score'] <= 1
@@ -128,8 +130,10 @@ def test_bag_input_gives_the_same_poses(scene, tmp_path, capsys):
     assert main(['track-model', '--model', str(folder / 'box.stl'), '--units', 'mm', '--camera',
                  str(folder / 'cam.yaml'), '--bag', str(bag), '--topic', '/camera/image_raw', '--init-pose',
                  str(folder / 'init.txt'), '--json']) == 0
-    document = json.loads(capsys.readouterr().out)
+    out, err = capsys.readouterr()
+    document = json.loads(out)
     assert [f['path_or_stamp'] for f in document['frames']] == [1_000_000_000, 1_040_000_000, 1_080_000_000]
+    assert 'tracking: 100%' in err and '3/3' in err
     for frame, T in zip(document['frames'], truth):
         T_est = np.array(frame['objects'][0]['T_camera_model'])
         assert np.linalg.norm(T_est[:3, 3] - T[:3, 3]) < 0.003

@@ -102,13 +102,13 @@ _IMAGE_TYPES = ('sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage')
 
 
 def _open_frames(args):
-    """(label, grey image) pairs from the images or the bag; the source is checked before anything is read,
-    so that a wrong glob, bag or topic is reported before the training."""
+    """(label, grey image) pairs from the images or the bag, and their number; the source is checked before
+    anything is read, so that a wrong glob, bag or topic is reported before the training."""
     if args.images:
         paths = sorted(glob.glob(args.images))
         if not paths:
             raise ArTrackingError(f'--images {args.images!r} matches no file')
-        return _image_frames(paths)
+        return _image_frames(paths), len(paths)
     from ar_tracking.bag import open_bag
     bag = open_bag(args.bag)
     names = {t.name: t.msgtype for t in bag.topics}
@@ -116,7 +116,7 @@ def _open_frames(args):
         raise ArTrackingError(f'{args.bag}: no topic {args.topic!r} (topics: {", ".join(sorted(names))})')
     if names[args.topic] not in _IMAGE_TYPES:
         raise ArTrackingError(f'{args.bag}: topic {args.topic!r} holds {names[args.topic]}, not an image')
-    return _bag_frames(bag, args.topic, names[args.topic])
+    return _bag_frames(bag, args.topic, names[args.topic]), bag.topic(args.topic).count
 
 
 def _image_frames(paths):
@@ -159,7 +159,7 @@ def run(args) -> int:
                            roll_deg=tuple(args.roll_deg), distance_m=tuple(args.distance_m),
                            reference_rpy_deg=tuple(args.reference_rpy_deg), view_step_deg=args.view_step_deg).validate()
     init_poses = None if args.init_pose == 'auto' else read_init_poses(args.init_pose, len(models))
-    source = _open_frames(args)
+    source, frame_count = _open_frames(args)
     trackers = []
     for model in models:
         shape = train(model, camera, pose_range, args.cache_dir)
@@ -171,7 +171,8 @@ def run(args) -> int:
         tracker.init_pose(T)
     multi = MultiTracker(trackers)
     frames = []
-    for index, (label, gray) in enumerate(tqdm(source, desc='tracking', unit='frame', file=sys.stderr)):
+    progress = tqdm(source, total=frame_count, desc='tracking', unit='frame', file=sys.stderr)
+    for index, (label, gray) in enumerate(progress):
         if gray.shape != (camera.height, camera.width):
             raise ArTrackingError(f'frame {label}: {gray.shape[1]}x{gray.shape[0]} does not match the camera '
                                   f'{camera.width}x{camera.height}')
