@@ -1,10 +1,10 @@
-"""The argument types every subcommand shares: numbers in a range, PNG plot paths."""
+"""What every subcommand shares: numbers in a range, PNG plot paths, argument errors on one line."""
 import argparse
 import re
 
 import pytest
 
-from ar_tracking.cli.main import number, png_path
+from ar_tracking.cli.main import main, number, png_path
 
 
 @pytest.mark.parametrize('kind, text, expected', [
@@ -40,3 +40,18 @@ def test_a_plot_is_a_png_file(text, ok):
     else:
         with pytest.raises(argparse.ArgumentTypeError, match='give the name of a .png file'):
             png_path(text)
+
+
+@pytest.mark.parametrize('argv, words', [
+    (['evaluate', 'a.tum', 'b.tum', '--rpe-delta', 'nan'], '--rpe-delta'),
+    (['simulate', 'x.yaml', '--out', 'o', '--storage', 'mcpa'], "invalid choice: 'mcpa'"),
+    (['track-model'], 'required'),
+    (['no-such-command'], "invalid choice: 'no-such-command'"),
+])
+def test_an_argument_error_is_one_line(capsys, argv, words):
+    """What the README promises of every bad input: exit 2 and one line, not argparse's usage before it."""
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and err.startswith('ar-tracking') and ': error: ' in err and words in err, err

@@ -28,6 +28,13 @@ SUBCOMMANDS = {
 }
 
 
+class _OneLineParser(argparse.ArgumentParser):
+    """argparse whose errors are one line, as every other bad input's: the usage is one --help away."""
+
+    def error(self, message):
+        self.exit(2, f'{self.prog}: error: {message} (see {self.prog} --help)\n')
+
+
 def _add_lazy_subcommands(parser, table: dict, argv: list, dest: str) -> None:
     """Add one sub-parser per entry; import and fill only the one argv names.
 
@@ -51,7 +58,7 @@ def _add_lazy_subcommands(parser, table: dict, argv: list, dest: str) -> None:
 
 
 def build_parser(argv: list) -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _OneLineParser(
         prog='ar-tracking',
         description='AR tracking stack for remote handling. Logs and progress go to stderr; '
                     'with --json a subcommand prints exactly one JSON document on stdout.')
