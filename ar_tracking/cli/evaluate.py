@@ -1,5 +1,6 @@
 """`ar-tracking evaluate`: ATE/RPE of an estimate against truth (TUM, EuRoC or bag topics)."""
 import sys
+from pathlib import Path
 
 from ar_tracking.cli.main import number, print_json
 from ar_tracking.evaluation.metrics import evaluate
@@ -25,18 +26,28 @@ def add_arguments(parser) -> None:
     parser.add_argument('--json', action='store_true', help='print one JSON document on stdout')
 
 
-def _load(args, path, topic):
+def _load(args, option, path, topic):
     if args.format == 'bag':
         if not topic:
             raise TrajectoryError('--format bag needs --estimate-topic and --truth-topic')
         from ar_tracking.evaluation.bag_trajectory import read_bag_trajectory
         return read_bag_trajectory(path, topic)
+    if Path(path).is_dir():
+        raise TrajectoryError(f'{option} {path}: is a directory, not a {args.format} file (a bag folder? give '
+                              f'--format bag with --estimate-topic and --truth-topic)')
     return READERS[args.format](path)
 
 
+def _warn_degenerate(document, what: str) -> None:
+    if document['alignment_degenerate']:
+        print(f'ar-tracking evaluate: warning: {what}the positions lie near one straight line, so the '
+              f'{document["alignment"]["mode"]} alignment\'s rotation about it is fitted to noise and rotation_deg '
+              f'is not meaningful; use --align none', file=sys.stderr)
+
+
 def run(args) -> int:
-    estimate = _load(args, args.estimate, args.estimate_topic)
-    truth = _load(args, args.truth, args.truth_topic)
+    estimate = _load(args, '--estimate', args.estimate, args.estimate_topic)
+    truth = _load(args, '--truth', args.truth, args.truth_topic)
     options = dict(align=args.align, max_dt_ns=int(args.max_dt * 1e9), rpe_delta=args.rpe_delta,
                    rpe_unit=args.rpe_unit, interpolate=args.interpolate)
     result = evaluate(estimate, truth, **options)
@@ -45,6 +56,9 @@ def run(args) -> int:
     if args.min_score is not None:
         document['filtered'] = {'min_score': args.min_score,
                                 **evaluate(estimate, truth, min_score=args.min_score, **options).to_json()}
+    _warn_degenerate(document, '')
+    if 'filtered' in document:
+        _warn_degenerate(document['filtered'], f'score >= {args.min_score:g}: ')
     if args.plots:
         from ar_tracking.evaluation.plots import plot_evaluation
         document['plots'] = [str(p) for p in plot_evaluation(result, args.plots, title=estimate.name)]
@@ -57,8 +71,11 @@ def run(args) -> int:
         print(f'ATE  rmse {ate["rmse"]:.6f} m  mean {ate["mean"]:.6f}  median {ate["median"]:.6f}  '
               f'std {ate["std"]:.6f}  max {ate["max"]:.6f}')
         rpe = document['rpe']
-        if rpe.get('pairs'):
+        if rpe['pairs']:
             print(f'RPE  rmse {rpe["rmse"]:.6f} m over {rpe["delta"]:g} {rpe["unit"]} ({rpe["pairs"]} pairs)')
+        else:
+            print(f'RPE  none: no pose pair is {rpe["delta"]:g} {rpe["unit"]} apart, the {ate["pairs"]} paired '
+                  f'poses span {rpe["span"]:g} {rpe["unit"]} (give a smaller --rpe-delta)')
         print(f'rotation  median {rot["median"]:.4f} deg  max {rot["max"]:.4f} deg')
         if 'filtered' in document:
             f = document['filtered']['ate']

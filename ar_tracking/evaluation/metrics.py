@@ -14,6 +14,12 @@ from ar_tracking.evaluation.interpolate import interpolate_at
 from ar_tracking.evaluation.trajectory import Trajectory, TrajectoryError
 
 DEFAULT_MAX_DT_NS = 10_000_000
+# Second over first singular value of the centred positions' covariance under which the positions lie on
+# one line as far as an alignment can tell: sqrt(1e-3) ~ 3%, an RMS distance off the line of 3% of the RMS
+# spread along it (9 mm off a straight 1 m pass), which is the size of a tracker's own error there. The
+# rotation about the line is then fitted to that error (a straight-in approach: 140 deg median rotation
+# error).
+COLLINEAR_RATIO = 1e-3
 
 
 @dataclass
@@ -67,6 +73,13 @@ def umeyama(source: np.ndarray, target: np.ndarray, with_scale: bool):
     return R, t, s
 
 
+def collinear(positions: np.ndarray) -> bool:
+    """Whether (N, 3) positions lie near one straight line (or one point), COLLINEAR_RATIO."""
+    centred = positions - positions.mean(axis=0)
+    singular = np.linalg.svd(centred.T @ centred / len(centred), compute_uv=False)
+    return bool(singular[1] <= COLLINEAR_RATIO * singular[0])
+
+
 def statistics(errors: np.ndarray) -> dict:
     errors = np.asarray(errors, dtype=float)
     return {'rmse': float(np.sqrt(np.mean(errors ** 2))), 'mean': float(np.mean(errors)),
@@ -80,6 +93,7 @@ class Evaluation:
     rpe: dict
     rotation_deg: dict
     alignment: dict
+    alignment_degenerate: bool         # an SE(3)/Sim(3) alignment of positions on one line: see collinear
     excluded: int
     stamps_s: np.ndarray
     translation_error: np.ndarray      # (N, 3) estimate - truth after alignment, metres
@@ -88,7 +102,8 @@ class Evaluation:
 
     def to_json(self) -> dict:
         return {'ate': self.ate, 'rpe': self.rpe, 'rotation_deg': self.rotation_deg,
-                'alignment': self.alignment, 'excluded_unmatched': self.excluded}
+                'alignment': self.alignment, 'alignment_degenerate': self.alignment_degenerate,
+                'excluded_unmatched': self.excluded}
 
 
 def _invert_all(T: np.ndarray) -> np.ndarray:
@@ -106,24 +121,29 @@ def rotation_angles_deg(R: np.ndarray) -> np.ndarray:
     return np.degrees(np.arctan2(0.5 * np.linalg.norm(v, axis=1), c))
 
 
+def rpe_axis(truth_T: np.ndarray, stamps_ns: np.ndarray, unit: str) -> np.ndarray:
+    """Where each pose lies in an RPE ``delta``'s ``unit``: 'frames' (its index), 's' (its stamp) or 'm'
+    (the distance travelled along the truth to it)."""
+    if unit == 'frames':
+        return np.arange(len(truth_T), dtype=float)
+    if unit == 's':
+        return stamps_ns * 1e-9
+    if unit == 'm':
+        return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(truth_T[:, :3, 3], axis=0), axis=1))])
+    raise TrajectoryError(f"RPE delta unit {unit!r} is not one of 'frames', 's', 'm'")
+
+
 def relative_pose_errors(est_T: np.ndarray, truth_T: np.ndarray, stamps_ns: np.ndarray,
                          delta: float, unit: str) -> np.ndarray:
-    """Translation part of (T_truth_i^-1 T_truth_j)^-1 (T_est_i^-1 T_est_j) for pairs ``delta`` apart.
-
-    ``unit``: 'frames' (index delta), 's' (time delta) or 'm' (distance travelled along the truth).
-    """
+    """Translation part of (T_truth_i^-1 T_truth_j)^-1 (T_est_i^-1 T_est_j) for pairs ``delta`` apart
+    (``unit``: see rpe_axis)."""
     n = len(est_T)
     if unit == 'frames':
         step = max(int(delta), 1)
         i = np.arange(max(n - step, 0))
         j = i + step
     else:
-        if unit == 's':
-            axis = stamps_ns * 1e-9
-        elif unit == 'm':
-            axis = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(truth_T[:, :3, 3], axis=0), axis=1))])
-        else:
-            raise TrajectoryError(f"RPE delta unit {unit!r} is not one of 'frames', 's', 'm'")
+        axis = rpe_axis(truth_T, stamps_ns, unit)
         j_all = np.searchsorted(axis, axis + delta)
         i = np.flatnonzero(j_all < n)
         j = j_all[i]
@@ -162,6 +182,7 @@ def evaluate(estimate: Trajectory, truth: Trajectory, *, align: str = 'se3',
         R, t, s = np.eye(3), np.zeros(3), 1.0
     else:
         R, t, s = umeyama(est.positions, ref.positions, with_scale=(align == 'sim3'))
+    degenerate = align != 'none' and (collinear(est.positions) or collinear(ref.positions))
     est_T = est.matrices()
     aligned = est_T.copy()
     aligned[:, :3, :3] = R @ est_T[:, :3, :3]
@@ -173,9 +194,12 @@ def evaluate(estimate: Trajectory, truth: Trajectory, *, align: str = 'se3',
     rpy = np.degrees(Rotation.from_matrix(rel_R).as_euler('xyz'))   # extrinsic xyz = REP 103 roll, pitch, yaw
     rpe_errors = relative_pose_errors(aligned, truth_T, ref.stamps_ns, rpe_delta, rpe_unit)
     rpe = statistics(rpe_errors) if len(rpe_errors) else {'pairs': 0}
-    rpe.update({'delta': rpe_delta, 'unit': rpe_unit})
+    axis = rpe_axis(truth_T, ref.stamps_ns, rpe_unit)
+    # The poses' extent in the delta's unit: what a delta that finds no pair is to be compared with.
+    rpe.update({'delta': rpe_delta, 'unit': rpe_unit, 'span': float(axis[-1] - axis[0])})
     return Evaluation(
         ate=statistics(np.linalg.norm(translation_error, axis=1)), rpe=rpe, rotation_deg=statistics(angles),
         alignment={'rotation': R.tolist(), 'translation': t.tolist(), 'scale': s, 'mode': align},
+        alignment_degenerate=degenerate,
         excluded=pairs.excluded, stamps_s=ref.stamps_s, translation_error=translation_error,
         rpy_error_deg=rpy, scores=est.scores)

@@ -88,13 +88,23 @@ def _load_rows(path: Path, delimiter, min_cols: int) -> np.ndarray:
     return rows
 
 
+def _with_poses(trajectory: Trajectory, path: Path) -> Trajectory:
+    if len(trajectory) == 0:
+        raise TrajectoryError(f'{path}: all {trajectory.excluded_nonfinite} rows dropped as non-finite '
+                              f'(NaN or Inf, or a zero quaternion): no pose is left')
+    return trajectory
+
+
 def read_tum(path) -> Trajectory:
     """TUM: ``t x y z qx qy qz qw`` per line, t in seconds; an optional 9th column is taken as the score."""
     path = Path(path)
     rows = _load_rows(path, None, 8)
-    stamps_ns = np.round(rows[:, 0] * 1e9).astype(np.int64)
+    # Trajectory drops (and counts) the rows whose pose is not finite; one whose stamp is not is one of them.
+    bad_stamp = ~np.isfinite(rows[:, 0])
+    rows[bad_stamp] = np.nan
+    stamps_ns = np.round(np.where(bad_stamp, 0.0, rows[:, 0]) * 1e9).astype(np.int64)
     scores = rows[:, 8] if rows.shape[1] > 8 else None
-    return Trajectory(stamps_ns, rows[:, 1:4], rows[:, 4:8], scores, path.stem)
+    return _with_poses(Trajectory(stamps_ns, rows[:, 1:4], rows[:, 4:8], scores, path.stem), path)
 
 
 def write_tum(trajectory: Trajectory, path) -> None:
@@ -118,4 +128,5 @@ def read_euroc(path) -> Trajectory:
         if line and not line.startswith('#'):
             stamps_ns.append(int(line.split(',')[0]))
     quats_xyzw = rows[:, [5, 6, 7, 4]]
-    return Trajectory(np.array(stamps_ns, dtype=np.int64), rows[:, 1:4], quats_xyzw, None, path.stem)
+    return _with_poses(Trajectory(np.array(stamps_ns, dtype=np.int64), rows[:, 1:4], quats_xyzw, None, path.stem),
+                       path)
