@@ -117,6 +117,9 @@ occluders:
     ('occluders:\n  - {shape: {type: box, size_m: [1, 1, 1]}, offset_m: [0, 0, 1], color: [2, 0, 0]}',
      'occluders[0].color'),
     ('occluders: [', 'not valid YAML'),
+    ('- {mesh: boom.obj}', 'occluder.yaml: not an occluder file: expected a YAML mapping with occluders (and lighting, '
+                           'camera_pose, supersample), got a list'),
+    ('', 'occluder.yaml: not an occluder file: expected a YAML mapping with occluders'),
     ('supersample: 0\noccluders:\n  - {shape: {type: box, size_m: [1, 1, 1]}, offset_m: [0, 0, 1]}', 'supersample'),
     ('camera_pose: {topic: /a, static: {position: [0, 0, 0]}}\noccluders:\n'
      '  - {shape: {type: box, size_m: [1, 1, 1]}, frame: mocap, pose: {position: [0, 0, 1]}}', 'give either topic'),
@@ -133,6 +136,16 @@ occluders:
 def test_bad_occluder_files_name_the_key(tmp_path, text, message):
     with pytest.raises(AugmentError, match=re.escape(message)):
         _spec(tmp_path, text)
+
+
+def test_a_mesh_given_as_the_occluder_file_says_so(tmp_path):
+    path = tmp_path / 'boom.obj'
+    path.write_text('# a boom\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n')
+    with pytest.raises(AugmentError, match=re.escape(
+            'boom.obj: not an occluder file: expected a YAML mapping with occluders (and lighting, camera_pose, '
+            'supersample), got plain text (.obj is a mesh: name it in the occluder file, '
+            'occluders: [{mesh: boom.obj, ...}])')):
+        load_occluders(path)
 
 
 def test_images_it_cannot_draw_into_are_refused(tmp_path):

@@ -33,7 +33,7 @@ import numpy as np
 from ar_tracking.camera.model import CameraModel
 from ar_tracking.errors import ArTrackingError, read_yaml
 from ar_tracking.geometry.transforms import invert_transform, make_transform
-from ar_tracking.meshes import Mesh
+from ar_tracking.meshes import LOADERS, Mesh
 from ar_tracking.render.canvas import canvas_for
 from ar_tracking.render.mesh import rasterize_mesh, shade_faces
 # The scenario reader's sections give every error its file and key; occluder files share its pose,
@@ -75,6 +75,14 @@ class OccluderSpec:
 def load_occluders(path) -> OccluderSpec:
     path = Path(path)
     data = read_yaml(path, AugmentError, 'the occluder file')
+    if not isinstance(data, dict):
+        # The scenario's section would call it the scenario, and a mesh given for the file is the likely mistake.
+        kinds = {type(None): 'an empty document', str: 'plain text', list: 'a list'}
+        got = kinds.get(type(data), f'the value {data!r}')
+        hint = (f' ({path.suffix} is a mesh: name it in the occluder file, occluders: [{{mesh: {path.name}, ...}}])'
+                if path.suffix.lower() in LOADERS else '')
+        raise AugmentError(f'{path}: not an occluder file: expected a YAML mapping with occluders (and lighting, '
+                           f'camera_pose, supersample), got {got}{hint}')
     try:
         root = _Section(data, '', str(path))
         spec = _parse(root, path.parent)
