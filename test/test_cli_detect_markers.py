@@ -63,12 +63,18 @@ def test_markers_sharing_an_id_each_get_their_own_pose(tmp_path, capsys):
 
 @pytest.mark.parametrize('extra, message', [
     (['--dictionary', 'DICT_9X9_1'], 'unknown marker dictionary'),
+    (['--dictionary', '{folder}/README.txt'], 'README.txt: not a dictionary YAML: a custom dictionary file is named '
+                                              '*.yaml or *.yml, this one is *.txt'),
+    (['--dictionary', '{folder}/markers'], 'markers: not a dictionary YAML: a custom dictionary file is named '
+                                           '*.yaml or *.yml, this one has no suffix'),
     (['--dictionary', 'DICT_4X4_50', '--size', '0.1'], '--camera and --size go together'),
     (['--dictionary', 'DICT_4X4_50', '--backend', 'apriltag'], 'aruco backend'),
 ])
 def test_bad_input_exits_non_zero_with_one_line(tmp_path, capsys, extra, message):
     cv2.imwrite(str(tmp_path / 'blank.png'), np.full((48, 64), 200, np.uint8))
-    assert main(['detect-markers', str(tmp_path / 'blank.png'), *extra]) == 2
+    (tmp_path / 'README.txt').write_text('marker notes')
+    (tmp_path / 'markers').write_text('0: [1]')
+    assert main(['detect-markers', str(tmp_path / 'blank.png'), *[e.format(folder=tmp_path) for e in extra]]) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and len(err.splitlines()) == 1
 

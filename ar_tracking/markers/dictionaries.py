@@ -148,4 +148,10 @@ def resolve_dictionary(name_or_path: str) -> MarkerDictionary:
     """An OpenCV name, or the path of a custom dictionary YAML file."""
     if name_or_path.endswith(('.yaml', '.yml')):
         return load_custom_dictionary(name_or_path)
+    path = Path(name_or_path)
+    if not name_or_path.startswith('DICT_') and path.is_file():
+        # An existing file is meant as a dictionary file: the list of OpenCV names would not say what is wrong.
+        named = f'is *{path.suffix}' if path.suffix else 'has no suffix'
+        raise MarkerConfigError(f'{path}: not a dictionary YAML: a custom dictionary file is named *.yaml or *.yml, '
+                                f'this one {named} (else give an OpenCV name such as DICT_4X4_50)')
     return get_dictionary(name_or_path)
