@@ -61,16 +61,29 @@ def test_selecting_a_topic_that_is_not_there_names_those_that_are():
     (1.5, None, (11_500_000_000, None)),
     (0.0, 2.0, (None, 12_000_000_000)),
     (1.0, 0.5, (11_000_000_000, 11_500_000_000)),
+    (1.0, 9.0, (11_000_000_000, 20_000_000_000)),  # past the end: to the last message
 ])
 def test_time_window(offset_s, duration_s, window):
-    result = time_window(10_000_000_000, offset_s, duration_s)
+    result = time_window(10_000_000_000, 15_000_000_000, offset_s, duration_s)
     assert (result.start_ns, result.stop_ns) == window
 
 
-@pytest.mark.parametrize('offset_s, duration_s', [(-1.0, None), (0.0, 0.0), (0.0, -2.0)])
-def test_bad_time_window(offset_s, duration_s):
-    with pytest.raises(BagError):
-        time_window(0, offset_s, duration_s)
+def test_a_bag_of_one_message_plays_from_its_start():
+    window = time_window(10_000_000_000, 10_000_000_000)
+    assert (window.start_ns, window.stop_ns) == (None, None)
+
+
+@pytest.mark.parametrize('offset_s, duration_s, message', [
+    (-1.0, None, 'start offset must be >= 0 s'),
+    (0.0, 0.0, 'duration must be > 0 s'),
+    (0.0, -2.0, 'duration must be > 0 s'),
+    # A 5 s bag played from 100 s published nothing and ended without a word.
+    (100.0, None, 'start offset 100 s is at or beyond the end of the bag, which lasts 5.000 s'),
+    (5.0, 1.0, 'start offset 5 s is at or beyond the end of the bag, which lasts 5.000 s'),
+])
+def test_bad_time_window(offset_s, duration_s, message):
+    with pytest.raises(BagError, match=message):
+        time_window(0, 5_000_000_000, offset_s, duration_s)
 
 
 def test_clock_maps_bag_time_to_wall_time_at_the_rate():

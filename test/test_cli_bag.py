@@ -83,23 +83,59 @@ def test_info_of_a_missing_bag(tmp_path, capsys):
 
 
 BAD_PLAY = [
-    # (what is wrong, options, the one error line)
-    ('rate', ['--rate', 'fast'], "ar-tracking bag: error: rate 'fast' is neither a number nor 'max'"),
-    ('paused with no terminal to resume it', ['--start-paused'],
+    # (what is wrong, files to write, options, the one error line); {tmp} is the folder of the files and the bag
+    ('rate', {}, ['--rate', 'fast'], "ar-tracking bag: error: rate 'fast' is neither a number nor 'max'"),
+    ('paused with no terminal to resume it', {}, ['--start-paused'],
      'ar-tracking bag: error: --start-paused: stdin is not a terminal, so no key can resume playback; '
      'play on a terminal or without --start-paused'),
+    # A binary file gave a UnicodeDecodeError traceback.
+    ('QoS overrides of a binary file', {'tool.stl': b'solid \xff\xfe\x00binary'},
+     ['--qos-profile-overrides-path', '{tmp}/tool.stl'],
+     'ar-tracking bag: error: {tmp}/tool.stl: cannot read QoS overrides (not a text file, so not YAML)'),
+    # PyYAML's message was four lines.
+    ('QoS overrides not YAML', {'qos.yaml': '/chatter: {reliability: best_effort\n/b: 1\n'},
+     ['--qos-profile-overrides-path', '{tmp}/qos.yaml'],
+     "ar-tracking bag: error: {tmp}/qos.yaml: not valid YAML: line 2, column 3: expected ',' or '}}', but got ':'"),
+    # An override of a topic the bag does not have was ignored without a word.
+    ('QoS override of a misspelt topic', {'qos.yaml': '/chater: {reliability: best_effort}\n'},
+     ['--qos-profile-overrides-path', '{tmp}/qos.yaml'],
+     'ar-tracking bag: error: {tmp}/qos.yaml: QoS overrides: topic /chater is not in the bag {tmp}/bag; '
+     'did you mean /chatter?'),
+    # Played from beyond its end, the bag published nothing and exited 0.
+    ('start offset beyond the end', {}, ['--start-offset', '100'],
+     'ar-tracking bag: error: start offset 100 s is at or beyond the end of the bag, which lasts 2.000 s'),
 ]
 
 
-@pytest.mark.parametrize('what, options, line', BAD_PLAY, ids=[b[0] for b in BAD_PLAY])
-def test_bad_play_options_fail_before_starting_ros(tmp_path, what, options, line):
+@pytest.mark.ros
+@pytest.mark.parametrize('what, files, options, line', BAD_PLAY, ids=[b[0] for b in BAD_PLAY])
+def test_bad_play_input_fails_with_one_line_before_playing(tmp_path, what, files, options, line):
     with BagWriter(tmp_path / 'bag') as bag:
         bag.add_topic('/chatter', 'std_msgs/msg/String')
         bag.write('/chatter', 10**9, String(data='hello'))
+        bag.write('/chatter', 3 * 10**9, String(data='bye'))
+    for name, content in files.items():
+        path = tmp_path / name
+        path.write_bytes(content) if isinstance(content, bytes) else path.write_text(content)
     # stdin not a terminal, as under cron, CI or a pipe.
-    result = subprocess.run([*CLI, 'play', str(tmp_path / 'bag'), *options], stdin=subprocess.DEVNULL,
-                            capture_output=True, text=True, timeout=60)
-    assert (result.returncode, result.stdout, result.stderr) == (2, '', line + '\n')
+    result = subprocess.run([*CLI, 'play', str(tmp_path / 'bag'), *(o.format(tmp=tmp_path) for o in options)],
+                            stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=60)
+    assert (result.returncode, result.stdout, result.stderr) == (2, '', line.format(tmp=tmp_path) + '\n')
+
+
+@pytest.mark.ros
+def test_the_progress_bar_counts_the_messages_a_window_plays(tmp_path):
+    with BagWriter(tmp_path / 'bag') as bag:
+        bag.add_topic('/chatter', 'std_msgs/msg/String')
+        for k in range(11):
+            bag.write('/chatter', 10**9 + k * 100_000_000, String(data=str(k)))
+    result = subprocess.run([*CLI, 'play', str(tmp_path / 'bag'), '--rate', 'max', '--start-offset', '0.2',
+                             '--duration', '0.5', '--json'],
+                            stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert json.loads(result.stdout)['published'] == {'/chatter': 5}
+    # The bar's first state, before anything is published; its total was all 11 messages of the bag.
+    assert '| 0/5 [' in result.stderr, result.stderr
 
 
 def source_bag(path: Path) -> dict:

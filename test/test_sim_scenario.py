@@ -135,6 +135,9 @@ BAD_INPUTS = [
     ('misspelt occluder key', lambda t, d: t.replace('count: 3', 'cuont: 3'), 'occluders[0].cuont', "did you mean 'count'"),
     ('misspelt waypoint key', lambda t, d: t.replace('{t_s: 2, position', '{t_s: 2, lok_at: [0, 0, 0], position'),
      'camera.trajectory.waypoints', "unknown key 'lok_at'"),
+    # PyYAML's own message spans four lines, quoting the text with a caret under the column.
+    ('YAML syntax error', lambda t, d: t.replace('rate_hz: 5', 'rate_hz: 5: 6'),
+     'not valid YAML: line 6, column 13', 'mapping values are not allowed here'),
 ]
 
 
@@ -147,6 +150,7 @@ def test_bad_input_is_one_error_naming_the_key(tmp_path, what, mutate, key, word
     message = str(info.value)
     assert isinstance(info.value, ArTrackingError)
     assert f'bad.yaml: {key}' in message and words in message, message
+    assert '\n' not in message, message
 
 
 def test_a_binary_file_is_no_scenario(tmp_path):

@@ -72,14 +72,21 @@ class TimeWindow:
     stop_ns: int | None   # None: to the last message
 
 
-def time_window(bag_start_ns: int | None, start_offset_s: float = 0.0, duration_s: float | None = None) -> TimeWindow:
+def time_window(bag_start_ns: int | None, bag_end_ns: int | None, start_offset_s: float = 0.0,
+                duration_s: float | None = None) -> TimeWindow:
+    """The window of a bag with messages from ``bag_start_ns`` to ``bag_end_ns`` (both None: no messages)."""
     if start_offset_s < 0:
         raise BagError(f'start offset must be >= 0 s, got {start_offset_s}')
     if duration_s is not None and duration_s <= 0:
         raise BagError(f'duration must be > 0 s, got {duration_s}')
     if bag_start_ns is None:
         return TimeWindow(None, None)
-    start_ns = bag_start_ns + round(start_offset_s * NS_PER_S) if start_offset_s else None
+    offset_ns = round(start_offset_s * NS_PER_S)
+    if offset_ns and offset_ns >= bag_end_ns - bag_start_ns:
+        # Playback would end at once, with nothing (or only the last message) published and no word said.
+        raise BagError(f'start offset {start_offset_s:g} s is at or beyond the end of the bag, '
+                       f'which lasts {(bag_end_ns - bag_start_ns) / NS_PER_S:.3f} s')
+    start_ns = bag_start_ns + offset_ns if offset_ns else None
     stop_ns = None
     if duration_s is not None:
         stop_ns = (start_ns if start_ns is not None else bag_start_ns) + round(duration_s * NS_PER_S)

@@ -148,6 +148,12 @@ class BagReader:
                     raise BagError(f'{self.path}: topic {info.name}: read {count} messages, '
                                    f'the bag says it holds {info.count}')
 
+    def count(self, topics=None, start_ns: int | None = None, stop_ns: int | None = None) -> int:
+        """How many records ``messages(topics, start_ns, stop_ns)`` yields: the stored counts, or a window read."""
+        if start_ns is None and stop_ns is None:
+            return sum(t.count for t in self.topics if topics is None or t.name in topics)
+        return sum(1 for _ in self.messages(topics, start_ns, stop_ns))
+
     def _tagged(self, stream: _Stream, connections, start_ns, stop_ns) -> Iterator[tuple[TopicInfo, BagRecord]]:
         read = 0
         last_topic = None

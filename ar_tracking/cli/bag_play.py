@@ -91,7 +91,7 @@ def run(args) -> int:
         node = BagPlayer(parameter_overrides=parameters)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        total = None if args.loop else sum(t.count for t in node.reader.topics if t.name in node.published)
+        total = None if args.loop else node.messages_per_pass()
         with _keypresses() as key, tqdm(total=total, unit='msg', desc='play', file=sys.stderr, leave=False) as bar:
             if sys.stdin.isatty():
                 print('space: pause / resume', file=sys.stderr)

@@ -4,12 +4,12 @@ Timing comes from the pure ``PlaybackClock``; with ``rate`` 0 the player publish
 as the subscribers take the messages: every publisher is reliable and each message waits
 for the acknowledgement of every matched reliable subscription before the next goes out.
 """
+import difflib
 import os
 import tempfile
 import time
 from pathlib import Path
 
-import yaml
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.parameter import Parameter
@@ -18,6 +18,7 @@ from rosbags.interfaces import Qos, QosReliability
 
 from ar_tracking.bag import BagError, common_qos, open_bag, qos_from_dict
 from ar_tracking.bag.playback import MAX_RATE, PlaybackClock, select_topics, time_window
+from ar_tracking.errors import read_yaml
 from ar_tracking.nodes.common import DiagnosedNode, declare, run_node
 from msg_adapters.factory import rclpy_class
 from msg_adapters.time import ns_to_clock
@@ -79,17 +80,20 @@ def to_rclpy_qos(qos: Qos) -> QoSProfile:
         avoid_ros_namespace_conventions=qos.avoid_ros_namespace_conventions)
 
 
-def load_qos_overrides(path: str) -> dict:
-    """A YAML file ``{topic: {reliability: best_effort, depth: 5, ...}}`` as rosbag2's overrides."""
+def load_qos_overrides(path: str, bag) -> dict:
+    """A YAML file ``{topic: {reliability: best_effort, depth: 5, ...}}`` of ``bag``'s topics, as rosbag2 takes it."""
     if not path:
         return {}
-    try:
-        with open(path) as stream:
-            overrides = yaml.safe_load(stream) or {}
-    except (OSError, yaml.YAMLError) as exc:
-        raise BagError(f'QoS overrides {path}: cannot read: {exc}') from exc
+    overrides = read_yaml(path, BagError, 'QoS overrides') or {}
     if not isinstance(overrides, dict):
         raise BagError(f'QoS overrides {path}: expected a mapping of topic -> QoS fields')
+    names = [t.name for t in bag.topics]
+    for topic in overrides:
+        if topic not in names:
+            # A misspelt topic would leave the recorded profile in place without a word.
+            nearest = difflib.get_close_matches(str(topic), names, n=1)
+            hint = f'did you mean {nearest[0]}?' if nearest else f'it has {", ".join(names) or "no topics"}'
+            raise BagError(f'{path}: QoS overrides: topic {topic} is not in the bag {bag.path}; {hint}')
     return overrides
 
 
@@ -128,8 +132,8 @@ class BagPlayer(DiagnosedNode):
             if self.reader.serialization != 'cdr':
                 raise BagError(f'{bag_path}: a ROS 1 bag cannot be played (its messages are not CDR)')
             self._topics = select_topics(self.reader.topics, topics or (), exclude or ())
-            self._window = time_window(self.reader.start_ns, start_offset_s, duration_s or None)
-            overrides = load_qos_overrides(overrides_path)
+            self._window = time_window(self.reader.start_ns, self.reader.end_ns, start_offset_s, duration_s or None)
+            overrides = load_qos_overrides(overrides_path, self.reader)
             self._pubs = {t.name: self._make_publisher(t, overrides) for t in self._topics}
         except BaseException:
             self.reader.close()
@@ -165,6 +169,10 @@ class BagPlayer(DiagnosedNode):
             raise BagError(f'{self.reader.path}: topic {topic.name}: message type {topic.msgtype} '
                            f'is not installed for rclpy ({exc})') from exc
         return self.create_publisher(message_class, topic.name, to_rclpy_qos(qos))
+
+    def messages_per_pass(self) -> int:
+        """How many messages one pass through the bag (the window, the topics played) publishes."""
+        return self.reader.count(list(self._pubs), self._window.start_ns, self._window.stop_ns)
 
     def _start_when_subscribed(self) -> None:
         waiting = [name for name, pub in self._pubs.items() if pub.get_subscription_count() == 0]

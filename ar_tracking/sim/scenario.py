@@ -16,10 +16,9 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import yaml
 
 from ar_tracking.camera.model import CameraModel, CameraModelError, load_camera_yaml
-from ar_tracking.errors import ArTrackingError, read_yaml
+from ar_tracking.errors import ArTrackingError, parse_yaml, read_yaml
 from ar_tracking.geometry.transforms import invert_transform, make_transform, matrix_from_rpy, transform_points
 from ar_tracking.meshes import Mesh, load_mesh, mesh_from_arrays
 from ar_tracking.render.textures import (PlanarTexture, charuco_board, charuco_texture, chessboard_corners_target,
@@ -314,10 +313,7 @@ class Scenario:
 
         ``camera_model`` overrides ``camera.info`` (a bag stores its camera_info next to the scenario).
         """
-        try:
-            data = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            raise ScenarioError(f'{source}: not valid YAML ({exc})') from exc
+        data = parse_yaml(text, source, ScenarioError)
         root = _Section(data, '', source)
         base = Path(base_dir) if base_dir is not None else Path('.')
         seed = root.number('seed', default=0, integer=True, low=0)
