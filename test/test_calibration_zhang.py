@@ -95,6 +95,27 @@ def test_no_matching_images_and_mixed_sizes(tmp_path, capsys):
     assert code == 2 and 'differs from the first view' in err
 
 
+@pytest.mark.parametrize('option, value, message', [
+    ('--out', '/nonexistent/dir/c.yaml', 'argument --out: /nonexistent/dir/c.yaml: the folder /nonexistent/dir does '
+                                         'not exist'),
+    ('--out', '{folder}', 'argument --out: {folder} is a folder; give the name of the file to write'),
+    ('--plot', '/nonexistent/dir/p.png', 'argument --plot: /nonexistent/dir/p.png: the folder /nonexistent/dir does '
+                                         'not exist'),
+])
+def test_an_output_that_cannot_be_written_is_refused_before_the_detection(tmp_path, capsys, option, value, message):
+    cv2.imwrite(str(tmp_path / 'a.png'), np.zeros((48, 64), np.uint8))
+    argv = {'--out': str(tmp_path / 'c.yaml'), option: value.format(folder=tmp_path)}
+    try:
+        code = main(['calibrate', 'camera', '--images', str(tmp_path / '*.png'), *CHESSBOARD,
+                     *[a for item in argv.items() for a in item]])
+    except SystemExit as exc:
+        code = exc.code
+    err = capsys.readouterr().err
+    assert code == 2 and 'detecting' not in err
+    (line,) = err.strip().splitlines()
+    assert message.format(folder=tmp_path) in line
+
+
 # Rendered views: a board texture warped by a known pinhole camera.
 K_TRUE = np.array([[620.0, 0.0, 318.0], [0.0, 615.0, 243.0], [0.0, 0.0, 1.0]])
 PX_PER_M = 5000.0
