@@ -89,7 +89,10 @@ def test_table_matches_the_scenario_truth(tmp_path, capfd):
 
 @pytest.mark.parametrize('argv, config, reason', [
     (['--only', 'loop_the_loop'], {}, 'unknown approach(es) loop_the_loop'),
-    ([], {'duration_s': 30.0}, 'duration_s 30.0 is not in (0, 10'),
+    ([], {'duration_s': 30.0}, 'scenarios.yaml: approach straight_in: duration_s 30.0 is not in (0, 10.0] (the '
+                               'duration of straight_in.yaml)'),
+    ([], {'duration_s': float('nan')}, 'approach straight_in: duration_s nan is not in (0, 10.0]'),
+    ([], {'duration_s': -2}, 'approach straight_in: duration_s -2.0 is not in (0, 10.0]'),
     ([], {'parameters': {'no_such_node': {'x': 1}}}, 'no node named no_such_node'),
     ([], {'parameters': {'overlay': {'jpeg_quality': 50}}},
      'approach straight_in: parameters for node overlay, which is left out (without: overlay)'),
@@ -99,5 +102,7 @@ def test_table_matches_the_scenario_truth(tmp_path, capfd):
 def test_bad_input_is_one_clear_error(tmp_path, capfd, argv, config, reason):
     code = main(['scenarios', '--config', _config(tmp_path, **config), '--out', str(tmp_path / 'out')] + argv)
     assert code == 2
-    err = capfd.readouterr().err
-    assert reason in err
+    (line,) = capfd.readouterr().err.strip().splitlines()
+    assert reason in line
+    # Refused before any approach starts and anything is written.
+    assert not (tmp_path / 'out').exists()

@@ -43,8 +43,8 @@ class Approach:
         if self.duration_s is None:
             return scenario
         if not 0 < self.duration_s <= scenario.duration_s:
-            raise ScenarioError(f'{self.scenario_path}: approach {self.name}: duration_s {self.duration_s} '
-                                f'is not in (0, {scenario.duration_s}]')
+            raise ScenarioError(f'duration_s {self.duration_s} is not in (0, {scenario.duration_s}] (the duration '
+                                f'of {self.scenario_path.name})')
         data = yaml.safe_load(scenario.text)
         data['duration_s'] = self.duration_s
         return Scenario.from_text(yaml.safe_dump(data, sort_keys=False), base_dir=self.scenario_path.parent,
@@ -79,6 +79,13 @@ def load_config(path) -> ScenariosConfig:
     without = document.get('without', [])
     if not isinstance(without, list) or not all(isinstance(n, str) for n in without):
         raise ScenariosConfigError(f'{path}: without: expected a list of node names')
+    for approach in approaches:
+        # Here, not when its turn comes: a scenario file or duration_s it cannot run would stop the run there,
+        # with the approaches before it simulated and their output written.
+        try:
+            approach.scenario()
+        except ScenarioError as exc:
+            raise ScenariosConfigError(f'{path}: approach {approach.name}: {exc}') from None
     graph = load_graph(path.parent / document['graph'])
     # Here, not once the approaches before it have been simulated: a node the graph lacks, an override for a node
     # left out, a parameter the node does not declare.
