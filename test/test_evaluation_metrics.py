@@ -129,6 +129,27 @@ def test_tum_round_trip_and_euroc_integer_stamps(tmp_path):
     np.testing.assert_allclose(euroc.quats_xyzw[1], [1, 0, 0, 0])
 
 
+EUROC_HEADER = '#timestamp [ns], p_x, p_y, p_z, q_w, q_x, q_y, q_z\n'
+
+
+def test_a_non_finite_euroc_stamp_drops_its_row_as_in_tum(tmp_path):
+    csv = tmp_path / 'gt.csv'
+    csv.write_text(EUROC_HEADER + '1403636579758555392,1,2,3,1,0,0,0\nnan,1,2,3.5,0,1,0,0\n'
+                   '1403636579768555520,1,2,4,1,0,0,0\n')
+    euroc = read_euroc(csv)
+    assert euroc.stamps_ns.tolist() == [1403636579758555392, 1403636579768555520]
+    assert euroc.excluded_nonfinite == 1
+    np.testing.assert_allclose(euroc.positions[:, 2], [3, 4])
+
+
+def test_a_euroc_stamp_in_float_notation_is_one_error(tmp_path):
+    """1.4e18 ns as a float is off by up to 128 ns: the format's stamps are integers."""
+    csv = tmp_path / 'gt.csv'
+    csv.write_text(EUROC_HEADER + '1.403636579758555392e18,1,2,3,1,0,0,0\n')
+    with pytest.raises(TrajectoryError, match=r"stamp '1.403636579758555392e18' is not an integer number of nano"):
+        read_euroc(csv)
+
+
 def test_umeyama_rejects_too_few_pairs():
     with pytest.raises(TrajectoryError, match='at least 3'):
         umeyama(np.zeros((2, 3)), np.zeros((2, 3)), with_scale=False)

@@ -126,7 +126,15 @@ def read_euroc(path) -> Trajectory:
     for line in path.read_text().splitlines():
         line = line.strip()
         if line and not line.startswith('#'):
-            stamps_ns.append(int(line.split(',')[0]))
+            text = line.split(',')[0].strip()
+            try:
+                stamps_ns.append(int(text))
+            except ValueError:
+                # _load_rows read it as a number: a non-finite one drops its row, as read_tum does.
+                if np.isfinite(float(text)):
+                    raise TrajectoryError(f'{path}: stamp {text!r} is not an integer number of nanoseconds') from None
+                rows[len(stamps_ns)] = np.nan
+                stamps_ns.append(0)
     quats_xyzw = rows[:, [5, 6, 7, 4]]
     return _with_poses(Trajectory(np.array(stamps_ns, dtype=np.int64), rows[:, 1:4], quats_xyzw, None, path.stem),
                        path)
