@@ -4,7 +4,7 @@ import re
 
 import pytest
 
-from ar_tracking.cli.main import main, number, png_path
+from ar_tracking.cli.main import main, number, output_file, png_path
 
 
 @pytest.mark.parametrize('kind, text, expected', [
@@ -42,11 +42,28 @@ def test_a_plot_is_a_png_file(text, ok):
             png_path(text)
 
 
+@pytest.mark.parametrize('kind, name, message', [
+    (output_file, '{tmp}/no/such/folder/out.yaml', 'the folder {tmp}/no/such/folder does not exist'),
+    (png_path, '{tmp}/no/such/folder/out.png', 'the folder {tmp}/no/such/folder does not exist'),
+    (output_file, '{tmp}', 'is a folder; give the name of the file to write'),
+])
+def test_a_file_that_cannot_be_written_is_refused_with_the_options(tmp_path, kind, name, message):
+    """Checked when the options are read: the commands write their files after their work."""
+    with pytest.raises(argparse.ArgumentTypeError) as info:
+        kind(name.format(tmp=tmp_path))
+    assert message.format(tmp=tmp_path) in str(info.value)
+    assert kind(str(tmp_path / 'out.png')) == str(tmp_path / 'out.png')
+
+
 @pytest.mark.parametrize('argv, words', [
     (['evaluate', 'a.tum', 'b.tum', '--rpe-delta', 'nan'], '--rpe-delta'),
     (['simulate', 'x.yaml', '--out', 'o', '--storage', 'mcpa'], "invalid choice: 'mcpa'"),
     (['track-model'], 'required'),
     (['no-such-command'], "invalid choice: 'no-such-command'"),
+    (['calibrate', 'dlt', 'points.csv', '--out', '/no/such/folder/cam.yaml'], 'the folder /no/such/folder does not exist'),
+    (['calibrate', 'import-halcon', '--focus', '0.008', '--kappa', '0', '--sx', '8e-6', '--sy', '8e-6', '--cx', '320',
+      '--cy', '240', '--width', '640', '--height', '480', '--out', '/no/such/folder/cam.yaml'], 'does not exist'),
+    (['fuse-bag', 'b', '--params', 'p.yaml', '--plot', '/no/such/folder/p.png'], 'does not exist'),
 ])
 def test_an_argument_error_is_one_line(capsys, argv, words):
     """What the README promises of every bad input: exit 2 and one line, not argparse's usage before it."""

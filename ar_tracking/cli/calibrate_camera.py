@@ -1,7 +1,5 @@
 """`ar-tracking calibrate camera`: Zhang's method on chessboard, ChArUco or circle-grid views."""
-import argparse
 import glob
-import os
 import sys
 from pathlib import Path
 
@@ -12,25 +10,7 @@ from ar_tracking.calibration import CalibrationError
 from ar_tracking.calibration.patterns import PATTERNS, BoardSpec, detect
 from ar_tracking.calibration.zhang import calibrate, select_views
 from ar_tracking.camera.model import save_camera_yaml
-from ar_tracking.cli.main import number, png_path
-
-
-def _output_file(text: str) -> str:
-    """An argparse type for a file to write: checked when the options are read, since it is written only
-    after the detection and the calibration."""
-    path = Path(text)
-    folder = path.parent
-    if path.is_dir():
-        raise argparse.ArgumentTypeError(f'{text} is a folder; give the name of the file to write')
-    if not folder.is_dir():
-        raise argparse.ArgumentTypeError(f'{text}: the folder {folder} does not exist')
-    if not os.access(folder, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
-        raise argparse.ArgumentTypeError(f'{text}: cannot write there (permission denied)')
-    return text
-
-
-def _plot_file(text: str) -> str:
-    return _output_file(png_path(text))
+from ar_tracking.cli.main import number, output_file, png_path
 
 
 def add_arguments(parser):
@@ -49,9 +29,9 @@ def add_arguments(parser):
     parser.add_argument('--max-blur', type=number(0, low_open=True), default=5.0,
                         help='reject views whose edge width exceeds this many px (default %(default)s)')
     parser.add_argument('--camera-name', default='camera')
-    parser.add_argument('--plot', type=_plot_file, metavar='PNG',
+    parser.add_argument('--plot', type=png_path, metavar='PNG',
                         help='PNG of the features used (coverage) and the per-view RMS')
-    parser.add_argument('--out', type=_output_file, required=True, help='ROS calibration YAML to write')
+    parser.add_argument('--out', type=output_file, required=True, help='ROS calibration YAML to write')
     parser.add_argument('--json', action='store_true', help='print the report as one JSON document')
 
 

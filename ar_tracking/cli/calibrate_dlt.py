@@ -7,7 +7,7 @@ import numpy as np
 from ar_tracking.calibration import CalibrationError
 from ar_tracking.calibration.dlt import calibrate_dlt
 from ar_tracking.camera.model import CameraModel, save_camera_yaml
-from ar_tracking.cli.main import number
+from ar_tracking.cli.main import number, output_file
 
 COLUMNS = ('X', 'Y', 'Z', 'u', 'v')
 
@@ -19,7 +19,7 @@ def add_arguments(parser):
     parser.add_argument('--width', type=number(1, integer=True), help='image width in px (default: 2 u0, rounded)')
     parser.add_argument('--height', type=number(1, integer=True), help='image height in px (default: 2 v0, rounded)')
     parser.add_argument('--camera-name', default='camera')
-    parser.add_argument('--out', required=True, help='ROS calibration YAML to write')
+    parser.add_argument('--out', type=output_file, required=True, help='ROS calibration YAML to write')
     parser.add_argument('--json', action='store_true', help='print the result as one JSON document')
 
 

@@ -1,6 +1,7 @@
 """`ar-tracking calibrate import-halcon`: HALCON division-model parameters to a ROS camera YAML."""
 from ar_tracking.calibration.halcon import HalconDivision, fit_plumb_bob
 from ar_tracking.camera.model import save_camera_yaml
+from ar_tracking.cli.main import output_file, print_json
 
 
 def add_arguments(parser):
@@ -13,7 +14,7 @@ def add_arguments(parser):
     parser.add_argument('--width', type=int, required=True, help='ImageWidth, px')
     parser.add_argument('--height', type=int, required=True, help='ImageHeight, px')
     parser.add_argument('--camera-name', default='camera')
-    parser.add_argument('--out', required=True, help='ROS calibration YAML to write')
+    parser.add_argument('--out', type=output_file, required=True, help='ROS calibration YAML to write')
     parser.add_argument('--json', action='store_true', help='print the result as one JSON document')
 
 
@@ -25,7 +26,6 @@ def run(args) -> int:
                 'distortion_model': fit.model.distortion_model, 'max_residual_px': fit.max_residual_px,
                 'rms_residual_px': fit.rms_residual_px, 'samples': fit.samples}
     if args.json:
-        from ar_tracking.cli.main import print_json
         print_json(document)
     else:
         K = fit.model.K

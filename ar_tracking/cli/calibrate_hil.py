@@ -6,7 +6,7 @@ import numpy as np
 from ar_tracking.calibration import CalibrationError
 from ar_tracking.calibration.hil import evaluate, fit_hil, plot_cdf
 from ar_tracking.camera.model import load_camera_yaml
-from ar_tracking.cli.main import png_path
+from ar_tracking.cli.main import output_file, png_path
 
 COLUMNS = ('screen_u', 'screen_v', 'camera_u', 'camera_v')
 
@@ -21,7 +21,7 @@ def add_arguments(parser):
     parser.add_argument('--test-pairs', help='unseen dots (same CSV format) to report the error on')
     parser.add_argument('--plot', type=png_path, metavar='PNG',
                         help='PNG of the angular-error CDF against the camera and screen IFoV')
-    parser.add_argument('--out', required=True, help='HIL model YAML to write (read by camera_capture)')
+    parser.add_argument('--out', type=output_file, required=True, help='HIL model YAML to write (read by camera_capture)')
     parser.add_argument('--json', action='store_true', help='print the report as one JSON document')
 
 

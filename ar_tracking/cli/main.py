@@ -110,12 +110,27 @@ def number(low: float = -math.inf, high: float = math.inf, *, low_open: bool = F
     return parse
 
 
+def output_file(text: str) -> str:
+    """An argparse type for a file to write: checked when the options are read, since a command writes its
+    files only after its work."""
+    import os
+    from pathlib import Path
+    path = Path(text)
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f'{text} is a folder; give the name of the file to write')
+    if not path.parent.is_dir():
+        raise argparse.ArgumentTypeError(f'{text}: the folder {path.parent} does not exist')
+    if not os.access(path.parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
+        raise argparse.ArgumentTypeError(f'{text}: cannot write there (permission denied)')
+    return text
+
+
 def png_path(text: str) -> str:
     """An argparse type for a --plot file: matplotlib picks the format from the name, and the plots are PNG."""
     from pathlib import Path
     if Path(text).is_dir() or Path(text).suffix.lower() != '.png':
         raise argparse.ArgumentTypeError(f'{text}: give the name of a .png file to write')
-    return text
+    return output_file(text)
 
 
 def print_json(document) -> None:
