@@ -133,6 +133,20 @@ def test_bad_imu_samples_are_refused_and_leave_the_state_finite(case):
     assert np.all(np.isfinite(out.orientation_xyzw)) and np.all(np.isfinite(out.orientation_covariance))
 
 
+def test_a_jump_back_beyond_max_gap_reinitialises_as_a_bag_played_again():
+    """A second play of a bag: every sample was refused as going backwards, for good."""
+    ekf = ImuEkf()
+    for k in range(200):
+        ekf.add_imu(GOOD['stamp_ns'] + k * 5_000_000, GOOD['gyro'], GOOD['accel'])
+    with pytest.raises(FusionInputError, match='going backwards'):
+        ekf.add_imu(GOOD['stamp_ns'] + 199 * 5_000_000 - int(ekf.config.max_gap_s * 1e9), GOOD['gyro'], GOOD['accel'])
+    for k in range(20):
+        out = ekf.add_imu(GOOD['stamp_ns'] + k * 5_000_000, GOOD['gyro'], GOOD['accel'])
+    assert ekf.counts['reinitialized'] == 1 and ekf.counts['imu'] == 220
+    assert out.stamp_ns == GOOD['stamp_ns'] + 19 * 5_000_000
+    assert np.all(np.isfinite(out.orientation_xyzw)) and np.all(np.isfinite(out.orientation_covariance))
+
+
 BAD_VISION = {
     'nan position': (np.array([[1, 0, 0, np.nan], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]]), np.eye(6) * 1e-4),
     'not a rotation': (np.diag([2.0, 1.0, 1.0, 1.0]), np.eye(6) * 1e-4),

@@ -33,7 +33,7 @@ class ImuEkfConfig:
     mag_sigma_rad: float = 0.05
     declination_rad: float = 0.0            # magnetic north measured from true north, towards east positive
     initial_bias_sigma: float = 0.01        # rad/s
-    max_gap_s: float = 0.5                  # a longer silence re-initialises from the next samples
+    max_gap_s: float = 0.5                  # a longer silence, or a jump back, re-initialises from the next samples
     gravity_mps2: float = GRAVITY_MPS2
 
     def validate(self):
@@ -231,11 +231,14 @@ class ImuEkf:
         if norm3(accel) < 1e-6:
             raise FusionInputError('imu linear_acceleration: zero vector (no gravity: not a raw IMU?)')
         c = self.config
-        if self.stamp_ns is not None and stamp_ns <= self.stamp_ns:
-            kind = 'duplicated' if stamp_ns == self.stamp_ns else 'going backwards'
-            raise FusionInputError(f'imu stamp {kind}: {stamp_ns} after {self.stamp_ns}')
         dt = None if self.stamp_ns is None else (stamp_ns - self.stamp_ns) * 1e-9
-        if dt is None or dt > c.max_gap_s or not self.orientation.initialized:
+        if dt is not None and -c.max_gap_s <= dt <= 0:
+            # A sample out of order: the filter does not go back.
+            kind = 'duplicated' if dt == 0 else 'going backwards'
+            raise FusionInputError(f'imu stamp {kind}: {stamp_ns} after {self.stamp_ns}')
+        # A silence longer than max_gap_s re-initialises; so does time going back further than that, a bag played
+        # again or looped (every sample after it was refused as going backwards, for good).
+        if dt is None or abs(dt) > c.max_gap_s or not self.orientation.initialized:
             if dt is not None:
                 self.counts['reinitialized'] += 1
             self.orientation.initialize(accel, self._pending_mag)

@@ -49,7 +49,8 @@ class ImuEkfNode(DiagnosedNode):
                                   low=1e-4, high=3.2),
             declination_rad=declare(self, 'declination_rad', defaults.declination_rad,
                                     'Magnetic declination (east positive), rad', low=-3.2, high=3.2),
-            max_gap_s=declare(self, 'max_gap_s', defaults.max_gap_s, 'A longer IMU silence re-initialises',
+            max_gap_s=declare(self, 'max_gap_s', defaults.max_gap_s,
+                              'A longer IMU silence, or a jump back in time (a bag played again), re-initialises',
                               low=1e-3, high=60.0))
         self.world_frame = declare(self, 'world_frame', 'world', 'ENU frame of the orientation and odometry')
         use_mag = declare(self, 'use_mag', False, 'Correct yaw with imu/mag (sensor_msgs/MagneticField)')
