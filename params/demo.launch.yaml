@@ -1,5 +1,6 @@
 # The stack the demo replays its bag through (`ar-tracking demo`); also runnable live with
-# `ar-tracking launch params/demo.launch.yaml` next to `ar-tracking bag play bags/demo`.
+# `ar-tracking launch params/demo.launch.yaml --processes` next to `ar-tracking bag play bags/demo --rate 0.3`
+# (at the recorded rate the stack needs more than 2 cores: README).
 # Two marker trackers because the scene prints two dictionaries: a 4x4 ArUco marker and an
 # AprilTag 36h11 map.
 nodes:

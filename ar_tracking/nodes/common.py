@@ -47,8 +47,10 @@ class DiagnosedNode(Node):
 
     def reject(self, kind: str, error: Exception | str) -> None:
         self.counts[f'rejected_{kind}'] += 1
-        self.last_error = str(error)
-        self.get_logger().warning(f'{kind}: {error}', throttle_duration_sec=BAD_INPUT_LOG_PERIOD_S)
+        self.last_error = text = str(error)
+        # The cores' reasons often name the input already ("vision: duplicated stamp"): not twice.
+        self.get_logger().warning(text if text.startswith(kind) else f'{kind}: {text}',
+                                  throttle_duration_sec=BAD_INPUT_LOG_PERIOD_S)
 
     def diagnostic_values(self) -> dict:
         """Extra key/values for the summary; nodes extend this."""
