@@ -219,6 +219,58 @@ def test_record_closes_cleanly_on_sigint_with_nothing_received(tmp_path):
         assert bag.message_count == 0 and bag.topics == []
 
 
+def looping_player(tmp_path: Path) -> subprocess.Popen:
+    """`bag play --loop` of a 2 s bag (/imu/data_raw at 200 Hz, /status at 5 Hz): a publisher that never stops."""
+    with BagWriter(tmp_path / 'live') as bag:
+        bag.add_topic('/imu/data_raw', 'sensor_msgs/msg/Imu')
+        bag.add_topic('/status', 'std_msgs/msg/String')
+        for k in range(400):
+            bag.write('/imu/data_raw', 10**9 + k * 5_000_000, Imu())
+            if k % 40 == 0:
+                bag.write('/status', 10**9 + k * 5_000_000, String(data=str(k)))
+    return subprocess.Popen([*CLI, 'play', str(tmp_path / 'live'), '--loop'],
+                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('signals', [[signal.SIGINT], [signal.SIGTERM], [signal.SIGINT, signal.SIGINT]],
+                         ids=['sigint', 'sigterm', 'second-sigint'])
+def test_record_stops_on_a_signal_while_a_publisher_keeps_publishing(tmp_path, capsys, signals):
+    player = looping_player(tmp_path)
+    stderr_path = tmp_path / 'record.err'
+    try:
+        with open(stderr_path, 'w') as stderr:
+            recorder = subprocess.Popen([*CLI, 'record', '--out', str(tmp_path / 'rec'), '--json',
+                                         '/imu/data_raw', '/status'],
+                                        stdout=subprocess.PIPE, stderr=stderr, text=True)
+        try:
+            wait_for(lambda: stderr_path.read_text().count('] [bag_recorder]: recording /') == 2, 30,
+                     'the recorder to subscribe both topics')
+            time.sleep(1.0)
+            signalled = time.monotonic()
+            for sig in signals:
+                recorder.send_signal(sig)
+                time.sleep(0.05)
+            stdout, _ = recorder.communicate(timeout=10)
+            stopped_s = time.monotonic() - signalled
+        finally:
+            if recorder.poll() is None:
+                recorder.kill()
+                recorder.wait()
+    finally:
+        player.send_signal(signal.SIGINT)
+        player.wait(timeout=30)
+    assert recorder.returncode == 0, stderr_path.read_text()
+    assert stopped_s < 4.0
+    recorded = json.loads(stdout)['recorded']
+    assert recorded['/imu/data_raw'] > 100 and recorded['/status'] > 0
+    code, out, _ = run_cli(capsys, 'info', str(tmp_path / 'rec'), '--verify', '--json')
+    info = json.loads(out)
+    assert code == 0 and info['messages'] == sum(recorded.values())
+    assert {t['name']: (t['count'], t['read']) for t in info['topics']} == {
+        topic: (count, count) for topic, count in recorded.items()}
+
+
 @pytest.mark.ros
 def test_space_pauses_and_resumes_play_on_a_terminal(tmp_path):
     import pty

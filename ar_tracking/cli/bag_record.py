@@ -2,12 +2,15 @@
 import signal
 import sys
 import threading
+import time
 
 from ar_tracking.bag.writer import STORAGES
 from ar_tracking.cli.main import print_json
 
-# After a stop signal: keep taking what already arrived until this long passes with nothing new.
+# After a stop signal: keep taking what had arrived before it until this long passes with nothing
+# more of it, but never longer than DRAIN_LIMIT_S (a recorder far behind its publishers).
 DRAIN_QUIET_S = 0.3
+DRAIN_LIMIT_S = 2.0
 
 
 def add_arguments(parser) -> None:
@@ -31,9 +34,13 @@ def run(args) -> int:
         check_topic_name(topic)
 
     # Our own handlers, not rclpy's: rclpy's shut the context down at once, losing the
-    # messages already delivered to our subscriptions but not yet taken.
-    stop = threading.Event()
-    previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
+    # messages already delivered to our subscriptions but not yet taken. A second signal
+    # skips that drain; the bag is closed either way.
+    stop, hurry = threading.Event(), threading.Event()
+
+    def on_signal(*_):
+        (hurry if stop.is_set() else stop).set()
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     # A player at rate max waits for our acknowledgements: answer them at once.
     use_fast_acknowledgements()
     rclpy.init(args=['--ros-args'], signal_handler_options=SignalHandlerOptions.NO)
@@ -48,11 +55,8 @@ def run(args) -> int:
         print(f'recording to {args.out}; Ctrl-C to stop', file=sys.stderr)
         while not stop.is_set():
             executor.spin_once(timeout_sec=0.1)
-        seen = -1
-        while seen != node.counts['recorded']:
-            seen = node.counts['recorded']
-            for _ in range(round(DRAIN_QUIET_S / 0.05)):
-                executor.spin_once(timeout_sec=0.05)
+        node.stop_taking()
+        _drain(executor, node, hurry)
         node.close()
         recorded = node.recorded
     finally:
@@ -65,3 +69,21 @@ def run(args) -> int:
     if args.json:
         print_json({'bag': str(args.out), 'storage': args.storage, 'recorded': recorded})
     return 0
+
+
+def _drain(executor, node, hurry: threading.Event) -> None:
+    """Take what had arrived before the stop, within DRAIN_LIMIT_S; say so when something may be left."""
+    now = started = last_new = time.monotonic()
+    seen = node.counts['recorded']
+    while now - last_new < DRAIN_QUIET_S:
+        if hurry.is_set():
+            print('second signal: closing the bag without what is still queued', file=sys.stderr)
+            return
+        if now - started >= DRAIN_LIMIT_S:
+            print(f'still taking queued messages after {DRAIN_LIMIT_S:g} s: closing the bag without the rest',
+                  file=sys.stderr)
+            return
+        executor.spin_once(timeout_sec=0.05)
+        now = time.monotonic()
+        if node.counts['recorded'] != seen:
+            seen, last_new = node.counts['recorded'], now

@@ -5,6 +5,8 @@ publisher (reliable / transient-local only if all offer it) and keep-all history
 reliable publisher's messages are not overwritten in our queue before we take them. The
 publishers' offered QoS profiles are stored in the bag as rosbag2 stores them.
 """
+import time
+
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
@@ -47,6 +49,7 @@ class BagRecorder(DiagnosedNode):
             raise BagError(f'bag_recorder: storage {storage!r} is not one of {", ".join(STORAGES)}')
         self._pending = {self.resolve_topic_name(t) for t in topics}
         self._recording = {}
+        self._arrived_by_ns = None
         self.writer = BagWriter(out, storage=storage).open()
         self._discovery = self.create_timer(period_s, self._discover)
         self._discover()
@@ -72,13 +75,22 @@ class BagRecorder(DiagnosedNode):
             qos = to_rclpy_qos(common_qos(offered))
             qos.history = HistoryPolicy.KEEP_ALL
             self._recording[topic] = self.create_subscription(
-                message_class, topic, lambda raw, topic=topic: self._on_message(topic, raw), qos, raw=True)
+                message_class, topic, lambda raw, info, topic=topic: self._on_message(topic, raw, info), qos,
+                raw=True)
             self._pending.discard(topic)
             self.get_logger().info(f'recording {topic} ({types[0]}, {len(publishers)} publisher(s))')
         if not self._pending:
             self._discovery.cancel()
 
-    def _on_message(self, topic: str, raw: bytes) -> None:
+    def stop_taking(self) -> None:
+        """From now on write only what had already arrived: a publisher that never pauses (a live camera)
+        must not keep a stopping recorder busy."""
+        self._arrived_by_ns = time.time_ns()
+
+    def _on_message(self, topic: str, raw: bytes, info: dict) -> None:
+        # The DDS receive time is on the system clock, as time.time_ns() is.
+        if self._arrived_by_ns is not None and info['received_timestamp'] > self._arrived_by_ns:
+            return
         self.writer.write(topic, self.get_clock().now().nanoseconds, raw)
         self.counts['recorded'] += 1
 
