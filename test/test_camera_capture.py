@@ -41,6 +41,31 @@ def test_bad_source_configuration(kwargs, match):
         make_source(**kwargs)
 
 
+# A file or folder missing at start is a typo, not a camera that may still appear: each was retried forever.
+@pytest.mark.parametrize('source, kind, reason', [
+    ('missing.avi', 'video', 'video file not found'),
+    ('missing.avi', 'auto', 'video file not found'),
+    ('frames', 'images', 'image folder not found'),
+    ('one.png', 'auto', 'image file not found'),
+    ('frames/*.png', 'auto', 'folder {tmp}/frames of the image glob not found'),
+])
+def test_a_missing_file_or_folder_is_refused_at_start(tmp_path, source, kind, reason):
+    path = str(tmp_path / source)
+    with pytest.raises(CaptureError) as error:
+        make_source(path, kind)
+    assert str(error.value) == f'{path}: {reason.format(tmp=tmp_path)}'
+
+
+def test_an_absent_device_is_kept_and_every_open_attempt_counts(tmp_path):
+    clock = Clock()
+    capture = Capture(make_source('/dev/video_not_plugged_in', 'device'), requested_fps=10.0,
+                      backoff_initial_s=0.1, backoff_max_s=0.4, clock=clock)
+    for _ in range(10):          # attempts at +0, +0.1, +0.3, +0.7 s
+        assert capture.poll() is None
+        clock.now += 0.1
+    assert capture.state == 'reconnecting' and capture.stats().reconnect_attempts == 4
+
+
 def write_frames(folder, count, start=0):
     frames = []
     for k in range(start, start + count):
@@ -60,14 +85,16 @@ def test_image_folder_in_name_order_then_finished(tmp_path):
         np.testing.assert_array_equal(g, f)
     assert got[3] is None and got[4] is None
     stats = capture.stats()
-    assert (stats.frames, stats.dropped, stats.state) == (3, 0, 'finished')
+    assert (stats.frames, stats.dropped, stats.state, stats.reconnect_attempts) == (3, 0, 'finished', 0)
     assert capture.source.unreadable == 1
 
 
 def test_empty_folder_is_retried_with_exponential_backoff_until_files_appear(tmp_path):
     clock = Clock()
-    capture = Capture(ImageFolderSource(str(tmp_path / '*.png'), loop=True), requested_fps=10.0,
-                      backoff_initial_s=0.1, backoff_max_s=0.4, clock=clock)
+    source = ImageFolderSource(str(tmp_path / '*.png'), loop=True)
+    opens = []
+    source.open = lambda real_open=source.open: opens.append(clock.now) or real_open()
+    capture = Capture(source, requested_fps=10.0, backoff_initial_s=0.1, backoff_max_s=0.4, clock=clock)
     opened_at = []
     for _ in range(30):          # 3 s of 0.1 s periods
         if capture.poll() is not None:
@@ -84,6 +111,8 @@ def test_empty_folder_is_retried_with_exponential_backoff_until_files_appear(tmp
     # Waits 0.1, 0.2, 0.4, 0.4, ... : the next attempt comes within 0.4 s of the files appearing.
     assert opened_at and opened_at[0] - 103.0 <= 0.4 + 1e-9
     assert capture.stats().reconnects == 0  # never open before: a first open is not a reconnect
+    # Every attempt counts, from the first: the folder was empty from the start (counted only after a first open).
+    assert len(opens) > 5 and capture.stats().reconnect_attempts == len(opens)
 
 
 def test_lost_video_reopens_with_backoff_and_counts_one_reconnect(tmp_path):

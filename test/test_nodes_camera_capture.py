@@ -305,3 +305,27 @@ def test_console_node_with_the_params_file_in_its_own_process(ros_context, tmp_p
         listener.destroy_node()
     assert proc.returncode == 0, err
     assert 'not found: publishing an uncalibrated camera_info' in err
+
+
+@pytest.mark.parametrize('kind, name, reason', [('video', 'clip.avi', 'video file not found'),
+                                                ('images', 'frames', 'image folder not found')])
+def test_console_node_with_a_missing_file_or_folder_exits_2_with_one_line(tmp_path, kind, name, reason):
+    """It retried forever, warning '0 attempts so far' every 5 s."""
+    import subprocess
+    import sys
+
+    result = subprocess.run(
+        [sys.executable, '-m', 'ar_tracking.nodes.camera_capture', '--ros-args', '-p', f'source:={tmp_path / name}',
+         '-p', f'source_kind:={kind}', '-p', f'camera_info_url:=file://{tmp_path}/none.yaml'],
+        capture_output=True, text=True, timeout=30)
+    assert (result.returncode, result.stderr) == (2, f'CameraCaptureNode: {tmp_path / name}: {reason}\n')
+
+
+def test_an_absent_device_keeps_retrying_and_counts_every_attempt(graph, tmp_path):
+    """A device may be plugged in later; its attempts counted only after a first open (stuck at 0)."""
+    executor, node, listener = graph(source='/dev/video_not_plugged_in', source_kind='device', fps=50.0,
+                                     reconnect_initial_s=0.02, reconnect_max_s=0.08,
+                                     camera_info_url=f'file://{tmp_path}/none.yaml')
+    spin_until(executor, lambda: listener.diags and int(listener.last_diagnostics()['reconnect_attempts']) >= 3)
+    assert listener.last_diagnostics()['state'] == 'reconnecting'
+    assert msg_to_diagnostics(listener.diags[-1])[0].level == 'WARN'

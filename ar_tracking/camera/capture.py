@@ -129,12 +129,29 @@ class ImageFolderSource:
         self._files, self._next = [], 0
 
 
+def _check_exists(source: str, kind: str) -> None:
+    """A file or folder missing at start is a typo in the configuration: unlike a device, which may be
+    plugged in later, it is refused rather than retried forever. (Removed later, it is a lost source.)"""
+    if kind == 'video' and not os.path.isfile(source):
+        raise CaptureError(f'{source}: video file not found')
+    if kind != 'images':
+        return
+    if glob.has_magic(source):
+        folder = os.path.dirname(source)
+        if folder and not glob.has_magic(folder) and not os.path.isdir(folder):
+            raise CaptureError(f'{source}: folder {folder} of the image glob not found')
+    elif not os.path.exists(source):
+        what = 'image file' if source.lower().endswith(IMAGE_SUFFIXES) else 'image folder'
+        raise CaptureError(f'{source}: {what} not found')
+
+
 def make_source(source: str, kind: str = 'auto', **options):
     if kind not in SOURCE_KINDS:
         raise CaptureError(f'source kind {kind!r} is not one of {SOURCE_KINDS}')
     if not source:
         raise CaptureError('no capture source given (a device index, /dev/videoN, a video file, a folder or a glob)')
     kind = classify_source(source) if kind == 'auto' else kind
+    _check_exists(source, kind)
     if kind == 'images':
         return ImageFolderSource(source, loop=options.get('loop', False), grayscale=options.get('grayscale', False))
     options.pop('grayscale', None)
@@ -182,9 +199,11 @@ class Capture:
         now = self.clock()
         if now < self._next_attempt_s:
             return
-        if self._ever_opened:
+        opened = self.source.open()
+        # Every attempt is a retry but a first one that works: a device absent at start counts from its first.
+        if not opened or self._ever_opened or self.reconnect_attempts:
             self.reconnect_attempts += 1
-        if self.source.open():
+        if opened:
             self.reconnects += int(self._ever_opened)
             self._open = self._ever_opened = True
             self._backoff_s = self.backoff_initial_s

@@ -138,7 +138,7 @@ class CameraCaptureNode(DiagnosedNode):
             if self.capture.state == 'reconnecting':
                 self.get_logger().warning(
                     f"source {self.get_parameter('source').value!r} cannot be opened or stopped delivering; "
-                    f'retrying with backoff ({self.capture.reconnect_attempts} attempts so far)',
+                    f'retrying with backoff (attempts so far: {self.capture.reconnect_attempts})',
                     throttle_duration_sec=BAD_INPUT_LOG_PERIOD_S)
             return
         stamp_ns = self.get_clock().now().nanoseconds
