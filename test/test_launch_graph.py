@@ -47,6 +47,14 @@ def test_a_parameter_value_survives_the_command_line(value):
     assert yaml.safe_load(yaml_value(value)) == value
 
 
+# Parameter files next to every BAD_GRAPHS graph.
+PARAM_FILES = {
+    'typo_relay.yaml': {'relay': {'ros__parameters': {'message_type': 'std_msgs/msg/String', 'qos_dept': 5}}},
+    'typo_fqn.yaml': {'/relay': {'ros__parameters': {'relaible': True}}},
+    'typo_nested.yaml': {'demo': {'relay_a': {'ros__parameters': {'frame_rate_hz': 30.0}}}},
+    'typo_ns_key.yaml': {'/demo/relay_a': {'ros__parameters': {'mesage_type': 'std_msgs/msg/String'}}},
+}
+
 BAD_GRAPHS = [
     # (what is wrong, graph document, words the error must contain)
     ('not a mapping', '- executable: relay', 'non-empty list "nodes"'),
@@ -72,6 +80,20 @@ BAD_GRAPHS = [
     ('parameter the node lacks', {'nodes': [{'executable': 'relay', 'parameters': {'frame_rate_hz': 30.0}}]},
      "node relay: unknown parameter 'frame_rate_hz'; known to relay: diagnostics_period_s, message_type, qos_depth, "
      'reliable, start_type_description_service, use_sim_time'),
+    # The same typos in the node's own section of a param file passed --dry-run.
+    ('misspelt parameter in its param file', {'nodes': [{'executable': 'relay', 'param_files': ['typo_relay.yaml']}]},
+     "node relay: parameter file {tmp}/typo_relay.yaml: unknown parameter 'qos_dept'; did you mean 'qos_depth'?"),
+    ('misspelt parameter under its full name in a param file',
+     {'nodes': [{'executable': 'relay', 'param_files': ['typo_fqn.yaml']}]},
+     "node relay: parameter file {tmp}/typo_fqn.yaml: unknown parameter 'relaible'; did you mean 'reliable'?"),
+    ('param file parameter the namespaced node lacks',
+     {'nodes': [{'executable': 'relay', 'name': 'relay_a', 'namespace': '/demo', 'param_files': ['typo_nested.yaml']}]},
+     "node relay_a: parameter file {tmp}/typo_nested.yaml: unknown parameter 'frame_rate_hz'; known to relay: "
+     'diagnostics_period_s, message_type, qos_depth, reliable, start_type_description_service, use_sim_time'),
+    ('misspelt parameter under /ns/name in a param file',
+     {'nodes': [{'executable': 'relay', 'name': 'relay_a', 'namespace': 'demo', 'param_files': ['typo_ns_key.yaml']}]},
+     "node relay_a: parameter file {tmp}/typo_ns_key.yaml: unknown parameter 'mesage_type'; "
+     "did you mean 'message_type'?"),
     ('bad remap', {'nodes': [{'executable': 'relay', 'remaps': {'input': 'a b'}}]}, "remap 'input' -> 'a b'"),
     ('respawn not a bool', {'nodes': [{'executable': 'relay', 'respawn': 'yes'}]}, 'respawn must be true or false'),
     ('negative delay', {'nodes': [{'executable': 'relay', 'respawn_delay': -1}]}, 'respawn_delay must be'),
@@ -83,11 +105,13 @@ BAD_GRAPHS = [
 
 @pytest.mark.parametrize('what, document, words', BAD_GRAPHS, ids=[b[0] for b in BAD_GRAPHS])
 def test_a_bad_graph_is_one_error_naming_the_file(tmp_path, what, document, words):
+    for name, params in PARAM_FILES.items():
+        write(tmp_path, params, name)
     path = write(tmp_path, document)
     with pytest.raises(GraphError) as error:
         load_graph(path)
     assert str(path) in str(error.value)
-    assert words in str(error.value)
+    assert words.format(tmp=tmp_path.resolve()) in str(error.value)
     assert '\n' not in str(error.value)
 
 
@@ -109,6 +133,17 @@ def test_a_bad_param_file_is_named(tmp_path, what, document, words):
     with pytest.raises(GraphError) as error:
         check_param_file(path)
     assert str(path) in str(error.value) and words in str(error.value)
+
+
+def test_only_the_param_file_sections_of_the_node_itself_are_checked_against_it(tmp_path):
+    write(tmp_path, {'/**': {'ros__parameters': {'shared_by_all': 1}},         # any node's: rclpy hands them to all
+                     'marker_tracker': {'ros__parameters': {'dictionary': 'DICT_4X4_50'}},
+                     'relay': {'ros__parameters': {'qos_dept': 5}},            # rclpy applies it to /relay only
+                     '/demo/*': {'ros__parameters': {'also_shared': 1}}}, 'shared.yaml')
+    graph = load_graph(write(tmp_path, {'nodes': [
+        {'executable': 'relay', 'namespace': '/demo', 'param_files': ['shared.yaml']},
+        {'executable': 'marker_tracker', 'param_files': ['shared.yaml']}]}))
+    assert [n.fqn for n in graph.nodes] == ['/demo/relay', '/marker_tracker']
 
 
 def test_namespaced_param_files_are_accepted(tmp_path):

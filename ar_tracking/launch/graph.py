@@ -120,27 +120,28 @@ def resolve_executable(name: str, scripts: dict | None = None) -> Executable:
     return Executable(name, entry_point)
 
 
-def check_param_file(path: Path) -> set:
-    """A ROS parameter file: a mapping of node names (or /**) to {ros__parameters: {...}}; the names it sets."""
+def check_param_file(path: Path) -> dict:
+    """A ROS parameter file: a mapping of node names (or /**) to {ros__parameters: {...}}; the names each
+    section sets, by the node name it is for as rclpy matches it (/ns/name, / prepended, nesting joined)."""
     if not path.is_file():
         raise GraphError(f'parameter file {path} not found')
     document = read_yaml(path, GraphError, 'parameter file')
     if not isinstance(document, dict) or not document:
         raise GraphError(f'parameter file {path}: expected "<node name or /**>: ros__parameters: ..." at the top')
-    names = set()
+    sections = {}
 
     def check(tree, where):
         for key, value in tree.items():
             if key == 'ros__parameters':
                 if not isinstance(value, dict):
                     raise GraphError(f'parameter file {path}: {where}ros__parameters must be a mapping')
-                names.update(value)
+                sections.setdefault('/' + where.strip('/'), {}).update(value)
             elif isinstance(value, dict):
                 check(value, f'{where}{key}/')
             else:
                 raise GraphError(f'parameter file {path}: {where}{key} has no ros__parameters')
     check(document, '')
-    return names
+    return sections
 
 
 def _is_parameter_value(value) -> bool:
@@ -178,8 +179,10 @@ def _node_spec(entry, index: int, folder: Path, scripts: dict) -> NodeSpec:
     delay = entry.get('respawn_delay', 0.0)
     if isinstance(delay, bool) or not isinstance(delay, (int, float)) or not 0 <= delay < math.inf:
         raise GraphError(f'{where}: respawn_delay must be a number of seconds >= 0, got {delay!r}')
-    return NodeSpec(executable, name, _namespace(entry.get('namespace', '/'), where),
-                    _param_files(entry.get('param_files', []), folder, where),
+    namespace = _namespace(entry.get('namespace', '/'), where)
+    return NodeSpec(executable, name, namespace,
+                    _param_files(entry.get('param_files', []), folder, where, executable,
+                                 f'{namespace.rstrip("/")}/{name}'),
                     _substitute(check_parameters(executable, entry.get('parameters', {}), where), folder),
                     _remaps(entry.get('remaps', {}), where), respawn, float(delay))
 
@@ -200,7 +203,7 @@ def _namespace(namespace, where: str) -> str:
     return namespace.rstrip('/') or '/'
 
 
-def _param_files(param_files, folder: Path, where: str) -> tuple:
+def _param_files(param_files, folder: Path, where: str, executable: Executable, fqn: str) -> tuple:
     if isinstance(param_files, str):
         param_files = [param_files]
     if not isinstance(param_files, list) or not all(isinstance(p, str) for p in param_files):
@@ -208,7 +211,8 @@ def _param_files(param_files, folder: Path, where: str) -> tuple:
     paths = tuple((folder / p).resolve() for p in param_files)
     for path in paths:
         try:
-            check_param_file(path)
+            # Only the node's own section: wildcard ones (/**) are handed to every node, each taking its own.
+            _check_names(executable, check_param_file(path).get(fqn, ()), f'parameter file {path}')
         except GraphError as exc:
             raise GraphError(f'{where}: {exc}') from None
     return paths
@@ -221,7 +225,7 @@ def node_parameters(executable: Executable) -> frozenset | None:
     package, _, node = executable.module.rpartition('.')
     if package != 'ar_tracking.nodes':
         return None
-    return ROS_NODE_PARAMETERS | check_param_file(data_path(f'params/{node}.yaml'))
+    return ROS_NODE_PARAMETERS.union(*check_param_file(data_path(f'params/{node}.yaml')).values())
 
 
 def check_parameters(executable: Executable, parameters, where: str) -> dict:
@@ -233,13 +237,17 @@ def check_parameters(executable: Executable, parameters, where: str) -> dict:
         if not _is_parameter_value(value):
             raise GraphError(f'{where}: parameter {key} = {value!r}: a ROS parameter is a bool, int, float, '
                              'string or a non-empty list of one of those')
+    _check_names(executable, parameters, where)
+    return dict(parameters)
+
+
+def _check_names(executable: Executable, names, where: str) -> None:
     known = node_parameters(executable)
-    for key in () if known is None else parameters:
+    for key in () if known is None else names:
         if key not in known:
             close = difflib.get_close_matches(key, sorted(known), n=1)
             hint = f'did you mean {close[0]!r}?' if close else f'known to {executable.name}: {", ".join(sorted(known))}'
             raise GraphError(f'{where}: unknown parameter {key!r}; {hint}')
-    return dict(parameters)
 
 
 def _remaps(remaps, where: str) -> dict:
