@@ -13,7 +13,8 @@ nodes:
                  image_transport: compressed}
   - executable: marker_tracker
     name: tag_tracker
-    param_files: [marker_tracker.yaml]
+    # No param_files: marker_tracker.yaml's section is for a node named marker_tracker, and rcl would hand
+    # none of it to this one.
     # AprilTag's corners on these frames: 0.12-0.3 px each and a 0.1-0.35 px radial error common to a
     # tag, correlated across the map's four tags: more than corner_sigma_px alone (README, marker tracker).
     parameters: {dictionary: DICT_APRILTAG_36h11, backend: apriltag, targets_file: $(dirname)/demo/tags_map.yaml,

@@ -94,6 +94,12 @@ BAD_GRAPHS = [
      {'nodes': [{'executable': 'relay', 'name': 'relay_a', 'namespace': 'demo', 'param_files': ['typo_ns_key.yaml']}]},
      "node relay_a: parameter file {tmp}/typo_ns_key.yaml: unknown parameter 'mesage_type'; "
      "did you mean 'message_type'?"),
+    # rcl hands a node only its own section and the wildcard ones: the demo graph's renamed tag_tracker was given
+    # marker_tracker.yaml, of which nothing reached it.
+    ('param file with no section for the renamed node',
+     {'nodes': [{'executable': 'relay', 'name': 'relay_b', 'param_files': ['typo_relay.yaml']}]},
+     'node relay_b: parameter file {tmp}/typo_relay.yaml has no section for node /relay_b (only for /relay): '
+     'none of it would reach the node'),
     ('bad remap', {'nodes': [{'executable': 'relay', 'remaps': {'input': 'a b'}}]}, "remap 'input' -> 'a b'"),
     ('respawn not a bool', {'nodes': [{'executable': 'relay', 'respawn': 'yes'}]}, 'respawn must be true or false'),
     ('negative delay', {'nodes': [{'executable': 'relay', 'respawn_delay': -1}]}, 'respawn_delay must be'),

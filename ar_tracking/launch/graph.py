@@ -211,8 +211,14 @@ def _param_files(param_files, folder: Path, where: str, executable: Executable, 
     paths = tuple((folder / p).resolve() for p in param_files)
     for path in paths:
         try:
-            # Only the node's own section: wildcard ones (/**) are handed to every node, each taking its own.
-            _check_names(executable, check_param_file(path).get(fqn, ()), f'parameter file {path}')
+            sections = check_param_file(path)
+            # rcl hands a node its own section and the wildcard ones (/**), nothing else: a file with neither
+            # (the section of the node's default name, when the graph renames it) gives the node nothing.
+            if fqn not in sections and not any('*' in key for key in sections):
+                raise GraphError(f'parameter file {path} has no section for node {fqn} (only for '
+                                 f'{", ".join(sorted(sections))}): none of it would reach the node')
+            # Only the node's own section: wildcard ones are handed to every node, each taking its own.
+            _check_names(executable, sections.get(fqn, ()), f'parameter file {path}')
         except GraphError as exc:
             raise GraphError(f'{where}: {exc}') from None
     return paths
