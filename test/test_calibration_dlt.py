@@ -86,7 +86,12 @@ def test_cli_writes_yaml_and_json(tmp_path, capsys):
 
 
 @pytest.mark.parametrize('content, extra, message', [
-    ('X,Y,Z,u,v\n1,2,3,4\n', [], '5 columns'),
+    ('X,Y,Z,u,v\n1,2,3,4\n', [], 'points.csv: line 2: 4 columns, need the 5 columns X,Y,Z,u,v'),
+    # A header of other names, or of four columns, was taken for a row of numbers: "could not convert 'X'".
+    ('X,Y,Z,u\n1,2,3,4\n', [], 'points.csv: line 1: the header has 4 columns (X,Y,Z,u), need the 5 columns'),
+    ('x_m,y_m,z_m,u_px,v_px\n1,2,3,4,5\n1,2,3,4\n', [], 'points.csv: line 3: 4 columns'),
+    ('X,Y,Z,u,v\n1,2,3,4,5\n1,2,nan,4,5\n', [], 'points.csv: line 3: 1,2,nan,4,5 is not 5 finite numbers'),
+    ('1,2,3,4,5\n1,2,3,four,5\n', [], 'points.csv: line 2: 1,2,3,four,5 is not 5 finite numbers'),
     (b'\x89PNG\r\n\x1a\n\xff\xd8', [], 'points.csv: not a text file, so not CSV'),
     ('X,Y,Z,u,v\n1,2,3,4,5\n', ['--width', '-640'], 'argument --width: -640 is not in [1, inf)'),
 ])

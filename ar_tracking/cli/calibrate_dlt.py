@@ -24,21 +24,37 @@ def add_arguments(parser):
 
 
 def read_points(path):
-    """(N, 3) world points and (N, 2) pixels from the CSV."""
+    """(N, 3) world points and (N, 2) pixels from the CSV; a first row that is not numbers is a header."""
+    expected = ",".join(COLUMNS)
     try:
         with open(path, newline='') as handle:
-            rows = [r for r in csv.reader(handle) if r and not r[0].lstrip().startswith('#')]
+            reader = csv.reader(handle)
+            rows = [(reader.line_num, r) for r in reader if r and not r[0].lstrip().startswith('#')]
     except UnicodeDecodeError:
-        raise CalibrationError(f'{path}: not a text file, so not CSV with columns {",".join(COLUMNS)}') from None
-    if rows and [c.strip() for c in rows[0]] == list(COLUMNS):
-        rows = rows[1:]
-    try:
-        values = np.array([[float(c) for c in r] for r in rows], dtype=float)
-    except ValueError as exc:
-        raise CalibrationError(f'{path}: not numeric CSV with columns {",".join(COLUMNS)} ({exc})') from exc
-    if values.ndim != 2 or values.shape[1] != 5:
-        raise CalibrationError(f'{path}: every row needs the 5 columns {",".join(COLUMNS)}')
+        raise CalibrationError(f'{path}: not a text file, so not CSV with columns {expected}') from None
+    if rows and not _numbers(rows[0][1]):
+        line, header = rows.pop(0)
+        if len(header) != len(COLUMNS):
+            raise CalibrationError(f'{path}: line {line}: the header has {len(header)} columns '
+                                   f'({",".join(c.strip() for c in header)}), need the 5 columns {expected}')
+    values = []
+    for line, row in rows:
+        # The line, so that one bad row among hundreds of surveyed points can be found.
+        if len(row) != len(COLUMNS):
+            raise CalibrationError(f'{path}: line {line}: {len(row)} columns, need the 5 columns {expected}')
+        numbers = _numbers(row)
+        if numbers is None or not np.all(np.isfinite(numbers)):
+            raise CalibrationError(f'{path}: line {line}: {",".join(row)} is not 5 finite numbers {expected}')
+        values.append(numbers)
+    values = np.array(values, dtype=float).reshape(-1, len(COLUMNS))
     return values[:, :3], values[:, 3:]
+
+
+def _numbers(row):
+    try:
+        return [float(c) for c in row]
+    except ValueError:
+        return None
 
 
 def run(args) -> int:
