@@ -47,6 +47,9 @@ def test_text_output_names_the_streams(timing_bag, capsys):
     # 8 s of overlap cannot be searched over +-3 s.
     (['--truth-topic', '/mocap/board/pose', '--estimate-topic', '/mocap/lagging/pose', '--max-offset-ms', '3000'],
      'too short'),
+    # A topic against itself gave 0 ms at correlation 1, exit 0.
+    (['--truth-topic', '/mocap/board/pose', '--estimate-topic', '/mocap/board/pose'],
+     '--truth-topic and --estimate-topic are both /mocap/board/pose: give two topics'),
 ])
 def test_bad_input_is_one_line_and_exit_2(timing_bag, capsys, argv, reason):
     assert main(['timing-offset', str(timing_bag), *argv]) == 2

@@ -1,5 +1,6 @@
 """`ar-tracking timing-offset BAG`: time offset between a truth and an estimate pose topic."""
 from ar_tracking.cli.main import number, print_json
+from ar_tracking.errors import ArTrackingError
 from ar_tracking.evaluation.bag_trajectory import read_bag_trajectory
 from ar_tracking.evaluation.timing import estimate_offset
 
@@ -14,6 +15,9 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
+    if args.truth_topic == args.estimate_topic:
+        # A topic against itself is 0 ms behind by construction: a result that says nothing.
+        raise ArTrackingError(f'--truth-topic and --estimate-topic are both {args.truth_topic}: give two topics')
     truth = read_bag_trajectory(args.bag, args.truth_topic)
     estimate = read_bag_trajectory(args.bag, args.estimate_topic)
     result = estimate_offset(truth.stamps_ns, truth.positions, estimate.stamps_ns, estimate.positions,
