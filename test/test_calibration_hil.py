@@ -153,20 +153,27 @@ def test_cli_refuses_a_partial_intrinsics_yaml(facility, tmp_path, capsys):
     assert not (tmp_path / 'hil.yaml').exists()
 
 
-@pytest.mark.parametrize('corrupt, message', [
-    (lambda path: path.write_bytes(b'\x89PNG\r\n\x1a\n\xff\xd8'), 'fit.csv: not a text file, so not CSV'),
-    (lambda path: path.write_text(path.read_text().replace('\n', '\n0,nan,1.0,2.0,3.0\n', 1)),
+@pytest.mark.parametrize('name, corrupt, message', [
+    ('fit.csv', lambda path: path.write_bytes(b'\x89PNG\r\n\x1a\n\xff\xd8'), 'fit.csv: not a text file, so not CSV'),
+    ('fit.csv', lambda path: path.write_text(path.read_text().replace('\n', '\n0,nan,1.0,2.0,3.0\n', 1)),
      'fit.csv: dot coordinates must be finite numbers'),
+    # The test set is read after the fit; the model was written before it was found bad.
+    ('test.csv', lambda path: path.unlink(), 'No such file or directory: '),
+    ('test.csv', lambda path: path.write_text('screen_u,screen_v,camera_u\n1,2,3\n'),
+     'test.csv: missing column(s) camera_v'),
 ])
-def test_cli_refuses_unreadable_or_non_finite_dots(facility, tmp_path, capsys, corrupt, message):
+def test_cli_refuses_unreadable_or_non_finite_dots(facility, tmp_path, capsys, name, corrupt, message):
     save_camera_yaml(facility.camera, tmp_path / 'camera.yaml')
     save_camera_yaml(facility.screen, tmp_path / 'screen.yaml')
     write_pairs(tmp_path / 'fit.csv', *facility.patterns(seed=1, count=50))
-    corrupt(tmp_path / 'fit.csv')
+    write_pairs(tmp_path / 'test.csv', *facility.patterns(seed=2, count=2))
+    corrupt(tmp_path / name)
     assert main(['calibrate', 'hil', '--pairs', str(tmp_path / 'fit.csv'), '--camera', str(tmp_path / 'camera.yaml'),
-                 '--screen', str(tmp_path / 'screen.yaml'), '--out', str(tmp_path / 'hil.yaml')]) == 2
-    assert message in capsys.readouterr().err
-    assert not (tmp_path / 'hil.yaml').exists()
+                 '--screen', str(tmp_path / 'screen.yaml'), '--test-pairs', str(tmp_path / 'test.csv'),
+                 '--plot', str(tmp_path / 'cdf.png'), '--out', str(tmp_path / 'hil.yaml')]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.splitlines()) == 1
+    assert not (tmp_path / 'hil.yaml').exists() and not (tmp_path / 'cdf.png').exists()
 
 
 @pytest.mark.parametrize('plot, message', [('cdf.txt', 'cdf.txt: give the name of a .png file'),

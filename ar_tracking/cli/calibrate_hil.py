@@ -49,13 +49,15 @@ def run(args) -> int:
     camera = load_camera_yaml(args.camera)
     screen = load_camera_yaml(args.screen)
     screen_px, camera_px = read_pairs(args.pairs)
+    # Every input is read before anything is written: a bad test set must leave no model behind.
+    test_pairs = read_pairs(args.test_pairs) if args.test_pairs else None
     model = fit_hil(camera, screen, screen_px, camera_px, args.degree)
-    model.save(args.out)
     reports = {'fit': evaluate(model, screen_px, camera_px)}
-    if args.test_pairs:
-        reports['test'] = evaluate(model, *read_pairs(args.test_pairs))
+    if test_pairs is not None:
+        reports['test'] = evaluate(model, *test_pairs)
     if args.plot:
         plot_cdf(reports, args.plot)
+    model.save(args.out)
     document = {'degree': args.degree, **{name: r.to_json() for name, r in reports.items()}}
     if args.json:
         from ar_tracking.cli.main import print_json
