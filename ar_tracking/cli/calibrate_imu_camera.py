@@ -25,13 +25,20 @@ POSE_READERS = {'geometry_msgs/msg/PoseStamped': pose_stamped_to_pose,
                 'geometry_msgs/msg/PoseWithCovarianceStamped': pose_with_covariance_to_pose}
 
 
+CONVENTIONS = ('target-in-camera', 'camera-in-world')
+# Above this RMS the poses do not fit one R_CI. On the 20 s simulator walk a consistent fit leaves
+# 0.07 deg (mocap) and 0.51 deg (15 Hz poses with 0.2 deg noise per axis); the same poses read in the
+# wrong convention leave 2.2-2.3 deg.
+CONSISTENT_RESIDUAL_DEG = 1.0
+
+
 def add_arguments(parser) -> None:
     parser.add_argument('bag', help='bag with a raw IMU and camera poses')
     parser.add_argument('--imu-topic', default='/imu/data_raw', help='sensor_msgs/Imu (default /imu/data_raw)')
     parser.add_argument('--pose-topic', required=True,
                         help='PoseStamped or PoseWithCovarianceStamped: a target in the camera, or the camera '
                              'in a fixed frame (see --convention)')
-    parser.add_argument('--convention', choices=('target-in-camera', 'camera-in-world'), default='target-in-camera',
+    parser.add_argument('--convention', choices=CONVENTIONS, default='target-in-camera',
                         help='what the pose topic gives (default target-in-camera, as the trackers publish)')
     parser.add_argument('--step-s', type=number(0, low_open=True), default=0.3,
                         help='time between the two poses of a relative rotation, s (default 0.3)')
@@ -49,6 +56,8 @@ def read_streams(path, imu_topic: str, pose_topic: str, rate_hz: float):
         for topic in (imu_topic, pose_topic):
             if topic not in types:
                 raise ArTrackingError(f'{path}: topic {topic!r} not in the bag (it has {sorted(types)})')
+        if types[imu_topic] != 'sensor_msgs/msg/Imu':
+            raise ArTrackingError(f'{imu_topic}: {types[imu_topic]} is not a sensor_msgs/Imu')
         if types[pose_topic] not in POSE_READERS:
             raise ArTrackingError(f'{pose_topic}: {types[pose_topic]} is not a PoseStamped or '
                                   'PoseWithCovarianceStamped')
@@ -76,22 +85,26 @@ def read_streams(path, imu_topic: str, pose_topic: str, rate_hz: float):
             np.array(pose_stamps), np.array(poses), rejected)
 
 
+def fit_r_ci(imu_stamps, gyro, R_GI, bias, pose_stamps, poses, convention: str, step_s: float):
+    """align_imu_camera on poses read in ``convention``; IMU arrays sorted by stamp, poses inside them."""
+    # The world of target-in-camera poses is the (fixed) target frame: T_target_camera.
+    T_world_camera = np.array([invert_transform(T) for T in poses]) if convention == 'target-in-camera' else poses
+    nearest = np.clip(np.searchsorted(imu_stamps, pose_stamps), 1, len(imu_stamps) - 1)
+    nearest -= (pose_stamps - imu_stamps[nearest - 1]) < (imu_stamps[nearest] - pose_stamps)
+    chain = gyro_rotations(imu_stamps, gyro, bias, pose_stamps)
+    pose_period_s = float(np.median(np.diff(pose_stamps))) * 1e-9
+    step = max(1, int(round(step_s / pose_period_s)))
+    return align_imu_camera(T_world_camera[:, :3, :3], R_GI[nearest], step=step, R_imu_relative=chain)
+
+
 def run(args) -> int:
     imu_stamps, gyro, R_GI, bias, pose_stamps, poses, rejected = read_streams(
         args.bag, args.imu_topic, args.pose_topic, args.rate_hz)
     order = np.argsort(imu_stamps)
     imu_stamps, gyro, R_GI = imu_stamps[order], gyro[order], R_GI[order]
     inside = (pose_stamps >= imu_stamps[0]) & (pose_stamps <= imu_stamps[-1])
-    pose_stamps, poses = pose_stamps[inside], poses[inside]
-    # The world of target-in-camera poses is the (fixed) target frame: T_target_camera.
-    T_world_camera = np.array([invert_transform(T) for T in poses]) if args.convention == 'target-in-camera' \
-        else poses
-    nearest = np.clip(np.searchsorted(imu_stamps, pose_stamps), 1, len(imu_stamps) - 1)
-    nearest -= (pose_stamps - imu_stamps[nearest - 1]) < (imu_stamps[nearest] - pose_stamps)
-    chain = gyro_rotations(imu_stamps, gyro, bias, pose_stamps)
-    pose_period_s = float(np.median(np.diff(pose_stamps))) * 1e-9
-    step = max(1, int(round(args.step_s / pose_period_s)))
-    result = align_imu_camera(T_world_camera[:, :3, :3], R_GI[nearest], step=step, R_imu_relative=chain)
+    streams = (imu_stamps, gyro, R_GI, bias, pose_stamps[inside], poses[inside])
+    result = fit_r_ci(*streams, args.convention, args.step_s)
     document = {
         'R_CI': result.R_CI.round(9).tolist(),
         'R_CI_quat_xyzw': matrix_to_quat_xyzw(result.R_CI).round(9).tolist(),
@@ -99,11 +112,20 @@ def run(args) -> int:
         'R_GW': result.R_GW.round(9).tolist(),
         'residual_rms_deg': round(result.rms_deg, 4),
         'pairs': result.n_pairs,
-        'poses': int(len(pose_stamps)),
+        'poses': int(np.count_nonzero(inside)),
         'imu_samples': int(len(imu_stamps)),
         'rejected_messages': rejected,
         'gyro_bias_rad_s': bias.round(6).tolist(),
     }
+    if result.rms_deg > CONSISTENT_RESIDUAL_DEG:
+        other = next(c for c in CONVENTIONS if c != args.convention)
+        other_rms = fit_r_ci(*streams, other, args.step_s).rms_deg
+        cause = (f'--convention {other} gives {other_rms:.2f} deg: is {args.pose_topic} {other}?'
+                 if other_rms < result.rms_deg else
+                 f'--convention {other} gives {other_rms:.2f} deg, no better: noisy poses or mismatched stamps?')
+        document['warning'] = (f'residual {result.rms_deg:.2f} deg RMS, far above a consistent fit '
+                               f'(< {CONSISTENT_RESIDUAL_DEG:g} deg); {cause}')
+        print(f'ar-tracking calibrate: warning: {document["warning"]}', file=sys.stderr)
     if args.json:
         print_json(document)
     else:
