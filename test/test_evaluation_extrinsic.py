@@ -48,6 +48,23 @@ def test_a_bad_initial_guess_is_repaired_and_reported():
     assert np.linalg.norm(result.T_camera_mocap[:3, 3] - X_TRUE[:3, 3]) < 0.002
 
 
-def test_too_few_views_is_an_error():
-    with pytest.raises(ExtrinsicError, match='at least 3 views'):
-        calibrate_mocap_extrinsic(CAMERA, BOARD, _views(2, 0.0))
+def _static_body(views):
+    return [BoardView(v.stamp_ns, v.corners_px, views[0].M) for v in views]
+
+
+def _board_rolling_in_the_images(views):
+    """The body's motion kept, the corners of a board that only rolls (0.6 degrees a view): not rigid with it."""
+    rolled = [make_transform(matrix_from_rpy(0.01 * k, 0.0, 0.0), [-0.1, -0.1, 1.2]) for k in range(len(views))]
+    return [BoardView(v.stamp_ns, CAMERA.project(transform_points(T, BOARD)), v.M) for v, T in zip(views, rolled)]
+
+
+@pytest.mark.parametrize('views, reason', [
+    (_views(2, 0.0), 'at least 3 views'),
+    (_static_body(_views(20, 0.0)), 'the mocap body does not rotate between views'),
+    (_board_rolling_in_the_images(_views(20, 0.0)), 'the board in the images rotates about one axis only'),
+    # 5 px of corner noise, 50 times the detector's: no pose explains such corners.
+    (_views(20, 5.0), 'the fit does not explain the corners'),
+])
+def test_bad_views_are_an_error(views, reason):
+    with pytest.raises(ExtrinsicError, match=reason):
+        calibrate_mocap_extrinsic(CAMERA, BOARD, views)

@@ -88,7 +88,8 @@ def run(args) -> int:
     if args.initial is not None:
         T_mocap_camera = make_transform(matrix_from_rpy(*np.radians(args.initial[3:])), args.initial[:3])
         initial = (invert_transform(T_mocap_camera), np.eye(4))
-    result = calibrate_mocap_extrinsic(camera, board.object_points(), views, initial=initial)
+    result = calibrate_mocap_extrinsic(camera, board.object_points(), views, initial=initial,
+                                       body=f'mocap body {args.board_topic}')
     document = result.to_json()
     document.update({
         'T_mocap_camera': _pose_json(invert_transform(result.T_camera_mocap)),

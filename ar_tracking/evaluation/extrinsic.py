@@ -24,6 +24,13 @@ from ar_tracking.geometry import (
 )
 
 
+MIN_ROTATION_DEG = 5.0
+# cornerSubPix corners are good to ~0.1 px on a sharp board (0.04 px after the fit on the simulator's
+# noise); blur, a few ms of mocap latency or a flexing board add up to ~1 px. A mean error several
+# times that is a model that does not fit, whatever the optimiser converged to.
+MAX_MEAN_CORNER_ERROR_PX = 3.0
+
+
 class ExtrinsicError(ArTrackingError):
     pass
 
@@ -70,7 +77,8 @@ def corner_errors(camera: CameraModel, board_points, views, X, Y) -> np.ndarray:
     return np.array(out)
 
 
-def _hand_eye_start(camera, board_points, views):
+def _board_in_camera(camera, board_points, views):
+    """Per-view PnP: C_t = T_camera_board(t) = X M_t Y."""
     C = []
     for v in views:
         ok, rvec, tvec = cv2.solvePnP(board_points.astype(np.float64), v.corners_px.astype(np.float64),
@@ -79,19 +87,38 @@ def _hand_eye_start(camera, board_points, views):
         if not ok:
             raise ExtrinsicError(f'view at {v.stamp_ns} ns: PnP failed on its {len(board_points)} corners')
         C.append(make_transform(cv2.Rodrigues(rvec)[0], tvec.ravel()))
+    return C
+
+
+def _require_two_axis_rotation(poses, what, if_still=''):
+    """Rotation about one axis only leaves X and Y free along it (hand-eye and the fit alike), so the
+    relative rotations between views must exceed MIN_ROTATION_DEG about a main axis and about another."""
+    R = np.array([T[:3, :3] for T in poses])
+    s, t = np.triu_indices(len(R), 1)
+    relative = np.degrees([matrix_to_rotvec(R[i].T @ R[j]) for i, j in zip(s, t)])
+    main_axis = np.linalg.svd(relative, full_matrices=False)[2][0]
+    about_main = np.abs(relative @ main_axis).max()
+    about_other = np.linalg.norm(relative - np.outer(relative @ main_axis, main_axis), axis=1).max()
+    need = f'it must rotate > {MIN_ROTATION_DEG:g} degrees about two axes'
+    if about_main <= MIN_ROTATION_DEG:
+        raise ExtrinsicError(f'{what} does not rotate between views (at most {about_main:.1f} degrees; '
+                             f'{need}){if_still}')
+    if about_other <= MIN_ROTATION_DEG:
+        raise ExtrinsicError(f'{what} rotates about one axis only ({about_main:.1f} degrees about it, at most '
+                             f'{about_other:.1f} about any other; {need})')
+
+
+def _hand_eye_start(C, views):
     axes_A, axes_B, pairs = [], [], []
     n = len(views)
     for s in range(n):
         for t in range(s + 1, n):
             A = invert_transform(C[s]) @ C[t]
             B = invert_transform(views[s].M) @ views[t].M
-            if rotation_angle_deg(A[:3, :3]) > 5.0:   # small relative rotations carry no axis
+            if rotation_angle_deg(A[:3, :3]) > MIN_ROTATION_DEG:   # small relative rotations carry no axis
                 axes_A.append(matrix_to_rotvec(A[:3, :3]))
                 axes_B.append(matrix_to_rotvec(B[:3, :3]))
                 pairs.append((A, B))
-    if len(pairs) < 2:
-        raise ExtrinsicError(f'the board must rotate between views (>5 degrees about two axes); '
-                             f'{n} views give {len(pairs)} usable pairs')
     # Y A = B Y  =>  axis(B) = R_Y axis(A): Kabsch on the axes.
     H = np.array(axes_A).T @ np.array(axes_B)
     U, _, Vt = np.linalg.svd(H)
@@ -109,13 +136,21 @@ def _hand_eye_start(camera, board_points, views):
     return X, make_transform(R_Y, t_Y)
 
 
-def calibrate_mocap_extrinsic(camera: CameraModel, board_points, views, initial=None) -> ExtrinsicResult:
-    """Solve X = T_camera_mocap and Y = T_body_board; ``initial`` (X, Y) replaces the closed-form start."""
+def calibrate_mocap_extrinsic(camera: CameraModel, board_points, views, initial=None,
+                              body='the mocap body') -> ExtrinsicResult:
+    """Solve X = T_camera_mocap and Y = T_body_board; ``initial`` (X, Y) replaces the closed-form start.
+
+    ``body`` names the board's mocap body in errors. A fit whose mean corner error stays above
+    MAX_MEAN_CORNER_ERROR_PX is an error: no X and Y explain the corners.
+    """
     board_points = np.asarray(board_points, dtype=float).reshape(-1, 3)
     views = [v for v in views if v.corners_px is not None and len(v.corners_px) == len(board_points)]
     if len(views) < 3:
         raise ExtrinsicError(f'need at least 3 views with all {len(board_points)} board corners, got {len(views)}')
-    X0, Y0 = initial if initial is not None else _hand_eye_start(camera, board_points, views)
+    _require_two_axis_rotation([v.M for v in views], body, if_still=f': is {body} the board\'s?')
+    C = _board_in_camera(camera, board_points, views)
+    _require_two_axis_rotation(C, 'the board in the images')
+    X0, Y0 = initial if initial is not None else _hand_eye_start(C, views)
     before = corner_errors(camera, board_points, views, X0, Y0)
 
     observed = np.concatenate([v.corners_px for v in views])
@@ -128,5 +163,10 @@ def calibrate_mocap_extrinsic(camera: CameraModel, board_points, views, initial=
     solution = least_squares(residuals, _transforms_to_params(X0, Y0), method='lm', x_scale='jac')
     X, Y = _params_to_transforms(solution.x)
     after = corner_errors(camera, board_points, views, X, Y)
+    if after.mean() > MAX_MEAN_CORNER_ERROR_PX:
+        raise ExtrinsicError(f'the fit does not explain the corners: mean corner error {after.mean():.2f} px '
+                             f'after it (> {MAX_MEAN_CORNER_ERROR_PX:g} px; the detector gives ~0.1 px); likely '
+                             f'a wrong board size (--square in metres, --cols, --rows), the wrong mocap body for the '
+                             f'board, or a board not rigid with {body}')
     return ExtrinsicResult(T_camera_mocap=X, T_body_board=Y, mean_error_before_px=float(before.mean()),
                            mean_error_after_px=float(after.mean()), per_view_error_px=after, views=len(views))
