@@ -24,3 +24,20 @@ def test_husky_gps_alignment_flags_the_heading_drift(shared_data, tmp_path, caps
     # The first and last minutes alone differ by about the README's figure.
     assert 10.0 < abs(drift['segment_yaw_deg'][-1] - drift['segment_yaw_deg'][0]) < 40.0
     assert (tmp_path / 'gps.png').stat().st_size > 5000
+
+
+@pytest.mark.shared_data
+@pytest.mark.parametrize('segment_s, message', [
+    ('0.01', '--segment-s 0.01: 0 of the '),
+    ('10000', '--segment-s 10000: 1 of the 1 segments of this'),
+])
+def test_a_segment_length_that_leaves_no_drift_check_is_one_error(shared_data, tmp_path, capsys, segment_s, message):
+    """Segments too short to span 10 m, or one for the whole run, gave 'segment yaws [] spread 0.00 deg', exit 0."""
+    bag = shared_data / 'robot_localization' / 'test1.bag'
+    assert main(['calibrate', 'gps-camera', str(bag), '--params', str(PARAMS), '--gps-topic', '/fix',
+                 '--segment-s', segment_s, '--plot', str(tmp_path / 'gps.png')]) == 2
+    err = capsys.readouterr().err
+    assert err.splitlines()[-1].startswith(f'ar-tracking calibrate: error: {message}')
+    assert 'heading drift check needs 2' in err.splitlines()[-1]
+    assert 'gps-camera:' in err and 'fuse-bag' not in err      # the progress bar names this command
+    assert not (tmp_path / 'gps.png').exists()

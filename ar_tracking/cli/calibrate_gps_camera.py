@@ -15,6 +15,9 @@ from ar_tracking.fusion.bag_replay import fuse_bag
 from ar_tracking.fusion.gps import Datum, check_fix
 from ar_tracking.fusion.params import load_params
 
+# A segment's yaw needs a path this long under it: a shorter one turns GPS noise into heading.
+MIN_SEGMENT_SPAN_M = 10.0
+
 
 def add_arguments(parser) -> None:
     parser.add_argument('bag', help='bag with GPS fixes and the inputs of the fusion parameters')
@@ -84,7 +87,7 @@ def _plot(path, p_enu, p_world, alignment):
 def run(args) -> int:
     params = load_params(args.params)
     gps_topic = args.gps_topic or params['gps_topic'] or '/gps/fix'
-    result = fuse_bag(args.bag, params, collect_gps_topic=gps_topic)
+    result = fuse_bag(args.bag, params, collect_gps_topic=gps_topic, desc='gps-camera')
     t, p_enu, p_world, datum = paired_positions(result, result.gps_fixes)
     yaw_only = not args.full_rotation
     alignment = align_gps(p_enu, p_world, yaw_only=yaw_only, first_point_relative=args.first_point_relative,
@@ -92,7 +95,16 @@ def run(args) -> int:
     all_residual = np.linalg.norm(alignment.apply(p_enu) - p_world, axis=1)
     single = align_gps(p_enu, p_world, yaw_only=yaw_only, first_point_relative=args.first_point_relative,
                        inlier_threshold_m=np.inf, iterations=0)
-    drift = heading_drift(t, p_enu, p_world, segment_s=args.segment_s, threshold_deg=args.drift_threshold_deg)
+    drift = heading_drift(t, p_enu, p_world, segment_s=args.segment_s, min_span_m=MIN_SEGMENT_SPAN_M,
+                          threshold_deg=args.drift_threshold_deg)
+    if len(drift.segment_yaw_deg) < 2:
+        # One yaw or none has no spread: the drift this command exists to expose would pass unseen.
+        duration_s = float(t[-1] - t[0])
+        raise ArTrackingError(
+            f'--segment-s {args.segment_s:g}: {len(drift.segment_yaw_deg)} of the '
+            f'{max(1, int(np.ceil(duration_s / args.segment_s)))} segments of this {duration_s:.0f} s run have '
+            f'>= 3 fixes spanning >= {MIN_SEGMENT_SPAN_M:g} m; the heading drift check needs 2 (a segment must last '
+            f'long enough to cover {MIN_SEGMENT_SPAN_M:g} m and at most half the run)')
     document = {
         'datum': {'latitude_deg': datum.latitude_deg, 'longitude_deg': datum.longitude_deg,
                   'altitude_m': datum.altitude_m},

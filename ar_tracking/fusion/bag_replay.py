@@ -37,7 +37,8 @@ class FuseResult:
         return stamps, np.array([o.T_world_output[:3, 3] for o in self.outputs]).reshape(-1, 3)
 
 
-def fuse_bag(path, params: dict, progress: bool = True, collect_gps_topic: str = '') -> FuseResult:
+def fuse_bag(path, params: dict, progress: bool = True, collect_gps_topic: str = '',
+             desc: str = 'fuse-bag') -> FuseResult:
     """Fuse a bag; ``collect_gps_topic`` also keeps that topic's fixes (fused only if it is gps_topic)."""
     engine = FusionEngine(engine_config(params))
     feeder = FusionFeeder(engine, use_imu_orientation=bool(params['use_imu_orientation']),
@@ -75,7 +76,7 @@ def fuse_bag(path, params: dict, progress: bool = True, collect_gps_topic: str =
                 raise ArTrackingError(f'{path}: topic {topic!r} holds {present[topic]}, not the {ROLE_TYPES[kind]} '
                                       f'a {kind} input needs')
         total = sum(t.count for t in bag.topics if t.name in handlers)
-        for record in tqdm(bag.messages(topics=list(handlers)), total=total, desc='fuse-bag', unit='msg',
+        for record in tqdm(bag.messages(topics=list(handlers)), total=total, desc=desc, unit='msg',
                            file=sys.stderr, disable=not progress):
             kind, handle = handlers[record.topic]
             try:
