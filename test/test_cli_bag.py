@@ -84,26 +84,26 @@ def test_info_of_a_missing_bag(tmp_path, capsys):
 
 BAD_PLAY = [
     # (what is wrong, files to write, options, the one error line); {tmp} is the folder of the files and the bag
-    ('rate', {}, ['--rate', 'fast'], "ar-tracking bag: error: rate 'fast' is neither a number nor 'max'"),
+    ('rate', {}, ['--rate', 'fast'], "ar-tracking bag play: error: rate 'fast' is neither a number nor 'max'"),
     ('paused with no terminal to resume it', {}, ['--start-paused'],
-     'ar-tracking bag: error: --start-paused: stdin is not a terminal, so no key can resume playback; '
+     'ar-tracking bag play: error: --start-paused: stdin is not a terminal, so no key can resume playback; '
      'play on a terminal or without --start-paused'),
     # A binary file gave a UnicodeDecodeError traceback.
     ('QoS overrides of a binary file', {'tool.stl': b'solid \xff\xfe\x00binary'},
      ['--qos-profile-overrides-path', '{tmp}/tool.stl'],
-     'ar-tracking bag: error: {tmp}/tool.stl: cannot read QoS overrides (not a text file, so not YAML)'),
+     'ar-tracking bag play: error: {tmp}/tool.stl: cannot read QoS overrides (not a text file, so not YAML)'),
     # PyYAML's message was four lines.
     ('QoS overrides not YAML', {'qos.yaml': '/chatter: {reliability: best_effort\n/b: 1\n'},
      ['--qos-profile-overrides-path', '{tmp}/qos.yaml'],
-     "ar-tracking bag: error: {tmp}/qos.yaml: not valid YAML: line 2, column 3: expected ',' or '}}', but got ':'"),
+     "ar-tracking bag play: error: {tmp}/qos.yaml: not valid YAML: line 2, column 3: expected ',' or '}}', but got ':'"),
     # An override of a topic the bag does not have was ignored without a word.
     ('QoS override of a misspelt topic', {'qos.yaml': '/chater: {reliability: best_effort}\n'},
      ['--qos-profile-overrides-path', '{tmp}/qos.yaml'],
-     'ar-tracking bag: error: {tmp}/qos.yaml: QoS overrides: topic /chater is not in the bag {tmp}/bag; '
+     'ar-tracking bag play: error: {tmp}/qos.yaml: QoS overrides: topic /chater is not in the bag {tmp}/bag; '
      'did you mean /chatter?'),
     # Played from beyond its end, the bag published nothing and exited 0.
     ('start offset beyond the end', {}, ['--start-offset', '100'],
-     'ar-tracking bag: error: start offset 100 s is at or beyond the end of the bag, which lasts 2.000 s'),
+     'ar-tracking bag play: error: start offset 100 s is at or beyond the end of the bag, which lasts 2.000 s'),
 ]
 
 

@@ -27,6 +27,16 @@ def test_husky_gps_alignment_flags_the_heading_drift(shared_data, tmp_path, caps
 
 
 @pytest.mark.shared_data
+def test_the_drift_warning_goes_to_stderr_in_text_mode(shared_data, capsys):
+    """stdout is the result; the warning went there, between the figures."""
+    bag = shared_data / 'robot_localization' / 'test1.bag'
+    assert main(['calibrate', 'gps-camera', str(bag), '--params', str(PARAMS), '--gps-topic', '/fix']) == 0
+    out, err = capsys.readouterr()
+    assert 'segment yaws' in out and 'heading drift' not in out.lower()
+    assert 'warning: ' in err and 'heading drift' in err
+
+
+@pytest.mark.shared_data
 @pytest.mark.parametrize('segment_s, message', [
     ('0.01', '--segment-s 0.01: 0 of the '),
     ('10000', '--segment-s 10000: 1 of the 1 segments of this'),
@@ -37,7 +47,7 @@ def test_a_segment_length_that_leaves_no_drift_check_is_one_error(shared_data, t
     assert main(['calibrate', 'gps-camera', str(bag), '--params', str(PARAMS), '--gps-topic', '/fix',
                  '--segment-s', segment_s, '--plot', str(tmp_path / 'gps.png')]) == 2
     err = capsys.readouterr().err
-    assert err.splitlines()[-1].startswith(f'ar-tracking calibrate: error: {message}')
+    assert err.splitlines()[-1].startswith(f'ar-tracking calibrate gps-camera: error: {message}')
     assert 'heading drift check needs 2' in err.splitlines()[-1]
     assert 'gps-camera:' in err and 'fuse-bag' not in err      # the progress bar names this command
     assert not (tmp_path / 'gps.png').exists()

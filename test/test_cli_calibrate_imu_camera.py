@@ -61,4 +61,4 @@ def test_a_topic_of_the_wrong_type_is_one_clear_error(tmp_path, capsys, topics, 
     write_bag(Scenario.from_text(yaml.safe_dump(doc), base_dir='.'), tmp_path / 'bag', progress=False)
     assert main(['calibrate', 'imu-camera', str(tmp_path / 'bag'), *topics]) == 2
     err = capsys.readouterr().err
-    assert err.splitlines()[-1] == f'ar-tracking calibrate: error: {message}'
+    assert err.splitlines()[-1] == f'ar-tracking calibrate imu-camera: error: {message}'

@@ -6,6 +6,8 @@ vision-tracked positions when there are any), and p_world = R p_enu + t is fitte
 RANSAC. A single rotation hides a drifting heading, so the yaw is also fitted per time
 segment: a spread above ``--drift-threshold-deg`` is reported as heading drift.
 """
+import sys
+
 import numpy as np
 
 from ar_tracking.cli.main import number, png_path, print_json
@@ -129,5 +131,6 @@ def run(args) -> int:
         print(f'single rotation over all pairs: rms {document["single_rotation_all_pairs"]["rms_m"]:.3f} m')
         print(f'segment yaws {drift.to_dict()["segment_yaw_deg"]} deg, spread {drift.drift_deg:.2f} deg')
         if 'warning' in document:
-            print(f'WARNING {document["warning"]}')
+            # With the other warnings and the progress, on stderr: stdout is the result.
+            print(f'warning: {document["warning"]}', file=sys.stderr)
     return 0

@@ -76,14 +76,16 @@ def main(argv=None) -> int:
         if any(not e.startswith('-') for e in extras):
             hint = " (a glob such as 'dir/*.jpg' must be quoted, or the shell expands it into many arguments)"
         getattr(args, '_parser', parser).error(f'unrecognized arguments: {" ".join(extras)}{hint}')
+    # The subcommand's full name, as its option errors give it ('ar-tracking calibrate extrinsic').
+    prog = args._parser.prog
     try:
         return int(importlib.import_module(args._module).run(args) or 0)
     except ArTrackingError as exc:
-        print(f'ar-tracking {args.command}: error: {exc}', file=sys.stderr)
+        print(f'{prog}: error: {exc}', file=sys.stderr)
         return 2
     except (FileNotFoundError, IsADirectoryError, PermissionError) as exc:
         reason = f'{exc.strerror}: {exc.filename}' if exc.filename else str(exc)
-        print(f'ar-tracking {args.command}: error: {reason}', file=sys.stderr)
+        print(f'{prog}: error: {reason}', file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 130
