@@ -5,7 +5,7 @@ from scipy.spatial.transform import Rotation
 
 from ar_tracking.geometry import (
     invert_transform, make_transform, matrix_from_rpy, matrix_to_quat_xyzw, matrix_to_rotvec,
-    quat_xyzw_to_matrix, rotation_angle_deg, rotvec_to_matrix, rpy_from_matrix, transform_points,
+    quat_xyzw_to_matrix, rotation_angle_deg, rotation_defect, rotvec_to_matrix, rpy_from_matrix, transform_points,
 )
 
 ROTATIONS = Rotation.random(50, random_state=3)
@@ -61,3 +61,13 @@ def test_batched_and_quaternion_rotation_helpers_agree_with_the_single_forms():
     assert np.isclose(quat_angle_rad(a, b), 0.8)
     assert np.allclose(quat_slerp(a, b, 0.25), rotvec_to_quat_xyzw([0.0, 0.0, 0.4]))
     assert np.allclose(quat_slerp(a, tuple(-v for v in b), 1.0), b)      # the shorter way round
+
+
+@pytest.mark.parametrize('R, gram_error, det', [
+    (matrix_from_rpy(0.3, -0.2, 1.1), 0.0, 1.0),
+    (2.0 * np.eye(3), 3.0, 8.0),               # a scale
+    (np.diag([1.0, 1.0, -1.0]), 0.0, -1.0),    # a reflection: orthonormal, but not a rotation
+    (np.array([[1.0, 0, 0], [0, 1, 1], [0, 0, 1]]), 1.0, 1.0),   # a shear
+])
+def test_rotation_defect(R, gram_error, det):
+    assert rotation_defect(R) == pytest.approx((gram_error, det), abs=1e-12)

@@ -8,6 +8,7 @@ import numpy as np
 
 from ar_tracking.cli.main import number
 from ar_tracking.errors import ArTrackingError
+from ar_tracking.geometry.transforms import rotation_defect
 
 # How far R^T R of an initial pose may be from the identity. A 4x4 printed with 6 significant digits
 # rounds each entry by up to 5e-7, which moves R^T R by up to about 3e-6; a rotation block that is not
@@ -88,8 +89,7 @@ def read_init_poses(path, count: int) -> list:
     if not np.allclose(poses[:, 3], [0, 0, 0, 1]):
         raise ArTrackingError(f'{path}: the last row of a 4x4 pose must be 0 0 0 1')
     for k, R in enumerate(poses[:, :3, :3]):
-        gram_error = float(np.max(np.abs(R.T @ R - np.eye(3))))
-        det = float(np.linalg.det(R))
+        gram_error, det = rotation_defect(R)
         if gram_error > INIT_ROTATION_TOLERANCE or det <= 0:
             which = f'pose {k + 1}: ' if len(poses) > 1 else ''
             raise ArTrackingError(f'{path}: {which}the rotation block (upper-left 3x3) is not a rotation: it must be '

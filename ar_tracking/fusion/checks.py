@@ -2,6 +2,7 @@
 import numpy as np
 
 from ar_tracking.fusion import FusionInputError
+from ar_tracking.geometry.transforms import rotation_defect
 
 
 def finite_vector(name: str, value, size: int) -> np.ndarray:
@@ -43,6 +44,7 @@ def rotation_matrix(name: str, R) -> np.ndarray:
     R = np.asarray(R, dtype=float).reshape(3, 3)
     if not np.all(np.isfinite(R)):
         raise FusionInputError(f'{name}: non-finite rotation')
-    if abs(np.linalg.det(R) - 1.0) > 1e-3 or np.max(np.abs(R @ R.T - np.eye(3))) > 1e-3:
+    gram_error, det = rotation_defect(R)
+    if gram_error > 1e-3 or abs(det - 1.0) > 1e-3:
         raise FusionInputError(f'{name}: not a rotation matrix')
     return R

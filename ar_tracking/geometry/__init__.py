@@ -13,6 +13,7 @@ from ar_tracking.geometry.transforms import (  # noqa: F401
     matrix_to_rotvec,
     quat_xyzw_to_matrix,
     rotation_angle_deg,
+    rotation_defect,
     rotvec_to_matrix,
     rpy_from_matrix,
     skew,

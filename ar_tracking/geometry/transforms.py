@@ -110,6 +110,12 @@ def matrix_to_rotvec(R: np.ndarray) -> np.ndarray:
     return q[:3] / s * angle
 
 
+def rotation_defect(R: np.ndarray) -> tuple:
+    """How far a 3x3 is from a rotation: (max |R^T R - I|, det R); (0, 1) for a rotation."""
+    R = np.asarray(R, dtype=float)
+    return float(np.max(np.abs(R.T @ R - np.eye(3)))), float(np.linalg.det(R))
+
+
 def rotation_angle_deg(R: np.ndarray) -> float:
     """Angle of a rotation matrix (e.g. R_est.T @ R_true), in degrees, in [0, 180]."""
     # atan2 of sin and cos keeps precision near 0, where arccos loses half the digits.
