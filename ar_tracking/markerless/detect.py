@@ -134,6 +134,13 @@ EFFORTS = {
 }
 
 
+def search_effort(name: str, where: str) -> SearchEffort:
+    """EFFORTS[name], or a DetectionError naming ``where`` the name came from."""
+    if name not in EFFORTS:
+        raise DetectionError(f'{where} {name!r} is not one of {sorted(EFFORTS)}')
+    return EFFORTS[name]
+
+
 @dataclass
 class PoseRange:
     """Views around a reference pose, as HALCON's create_shape_model_3d takes them.
@@ -497,13 +504,11 @@ class Detector:
     def __init__(self, model: ObjectModel, camera: CameraModel, shape: ShapeModel, min_score: float = 0.5,
                  coarse_min_score: float = 0.6, effort: str = 'fast',
                  max_false_alarm: float = DETECT_MAX_FALSE_ALARM):
-        if effort not in EFFORTS:
-            raise DetectionError(f'{model.path}: detection effort {effort!r} is not one of {sorted(EFFORTS)}')
         self.model, self.camera, self.shape = model, camera, shape
         self.min_score = min_score
         self.max_false_alarm = max_false_alarm
         self.coarse_min_score = coarse_min_score
-        self.effort = EFFORTS[effort]
+        self.effort = search_effort(effort, f'{model.path}: detection effort')
         self._coarse_views, self._children = self._view_tree()
         # Every view's edge points for the finer checks (more than the coarse templates keep).
         keep = [np.linspace(0, len(v.offsets_px) - 1, 2 * MAX_POINTS).astype(int) for v in shape.views]

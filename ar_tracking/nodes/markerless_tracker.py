@@ -20,8 +20,8 @@ from std_msgs.msg import Float64
 from visualization_msgs.msg import MarkerArray
 
 from ar_tracking.errors import ArTrackingError
-from ar_tracking.markerless.detect import (DETECT_MAX_FALSE_ALARM, DETECT_MIN_SCORE, EFFORTS, DetectionError, Detector,
-                                           PoseRange, train)
+from ar_tracking.markerless.detect import (DETECT_MAX_FALSE_ALARM, DETECT_MIN_SCORE, Detector, PoseRange,
+                                           search_effort, train)
 from ar_tracking.markerless.model import ModelError, load_model
 from ar_tracking.markerless.tracker import (ACCELERATION_SIGMA_DEG, ACCELERATION_SIGMA_M, MAX_FALSE_ALARM,
                                             MIN_SCORE, MOTION_SIGMA_DEG, MOTION_SIGMA_M, TURN_CHECK_EVERY_N_FRAMES,
@@ -111,8 +111,8 @@ class MarkerlessTrackerNode(DiagnosedNode):
                           high=10000.0, read_only=True)
         self.publish_debug = declare(self, 'publish_debug_image', False, 'Publish markerless/debug_image')
         self.pose_range.validate()
-        if self.detect_effort not in EFFORTS:
-            raise DetectionError(f'parameter detect_effort {self.detect_effort!r} is not one of {sorted(EFFORTS)}')
+        # Here, not when camera_info first comes and the detectors are trained.
+        search_effort(self.detect_effort, 'parameter detect_effort')
         files = [f for f in files if f]
         if not files:
             raise ModelError('parameter model_files is empty: give at least one model file')
