@@ -45,7 +45,7 @@ def test_a_mocap_camera_pose_read_as_a_tracker_pose_warns_with_the_other_convent
     assert result['residual_rms_deg'] > 2.0
     assert '--convention camera-in-world gives 0.07 deg' in result['warning']
     assert [line for line in err.splitlines() if 'warning' in line] == [
-        f'ar-tracking calibrate: warning: {result["warning"]}']
+        f'ar-tracking calibrate imu-camera: warning: {result["warning"]}']
 
 
 @pytest.mark.parametrize('topics, message', [

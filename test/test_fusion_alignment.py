@@ -3,8 +3,9 @@ import numpy as np
 import pytest
 
 from ar_tracking.fusion import FusionInputError
-from ar_tracking.fusion.alignment import (OnlineGpsAlignment, align_gps, align_imu_camera, chordal_mean,
-                                          fit_rigid, gyro_rotations, heading_drift)
+from ar_tracking.fusion.alignment import (POSE_CONVENTIONS, OnlineGpsAlignment, align_gps, align_imu_camera,
+                                          align_imu_camera_poses, chordal_mean, fit_rigid, gyro_rotations,
+                                          heading_drift)
 from ar_tracking.fusion.imu_ekf import ImuEkf, ImuEkfConfig
 from ar_tracking.fusion.sim_streams import vision_poses, walk_scenario_text
 from ar_tracking.geometry.transforms import (invert_transform, matrix_from_rpy, quat_xyzw_to_matrix,
@@ -116,10 +117,10 @@ def test_online_alignment_refits_as_pairs_accumulate():
     assert fits[-1].n_pairs == 100 and rotation_angle_deg(fits[-1].R.T @ R) < 0.1
 
 
-def test_imu_camera_rotation_from_paired_rotations():
-    """Acceptance: R_CI within 0.2 deg from imu_ekf orientations and vision camera poses."""
-    R_CI_rpy = (88.0, 3.0, 91.0)
-    scenario = Scenario.from_text(walk_scenario_text(30.0, seed=6, R_CI_rpy_deg=R_CI_rpy), base_dir='.')
+def _walk_with_ekf():
+    """The 30 s walk with R_CI (88, 3, 91): its scenario, IMU series, vision poses, the imu_ekf's orientation per
+    IMU stamp and its gyro bias estimate."""
+    scenario = Scenario.from_text(walk_scenario_text(30.0, seed=6, R_CI_rpy_deg=(88.0, 3.0, 91.0)), base_dir='.')
     series = imu_series(scenario, np.random.default_rng(6))
     vision = vision_poses(scenario, rng=np.random.default_rng(7))
     imu = scenario.imu
@@ -129,11 +130,18 @@ def test_imu_camera_rotation_from_paired_rotations():
     for k, stamp in enumerate(series.stamps_ns):
         out = ekf.add_imu(int(stamp), series.gyro[k], series.accel[k])
         R_G_imu[int(stamp)] = quat_xyzw_to_matrix(out.orientation_xyzw)
+    return scenario, series, vision, R_G_imu, ekf.orientation.bias
+
+
+def test_imu_camera_rotation_from_paired_rotations():
+    """Acceptance: R_CI within 0.2 deg from imu_ekf orientations and vision camera poses."""
+    scenario, series, vision, R_G_imu, bias = _walk_with_ekf()
+    imu = scenario.imu
     # Each frame pairs with the nearest IMU sample's orientation; relative rotations come from
     # the gyro with the filter's bias estimate.
     imu_stamps = np.array(sorted(R_G_imu))
     nearest = imu_stamps[np.abs(imu_stamps[None, :] - vision.stamps_ns[:, None]).argmin(axis=1)]
-    chain = gyro_rotations(series.stamps_ns, series.gyro, ekf.orientation.bias, vision.stamps_ns)
+    chain = gyro_rotations(series.stamps_ns, series.gyro, bias, vision.stamps_ns)
     result = align_imu_camera(vision.T_world_camera[:, :3, :3], [R_G_imu[s] for s in nearest], step=5,
                               R_imu_relative=chain)
     R_CI_true = imu.T_camera_imu[:3, :3]
@@ -149,6 +157,22 @@ def test_imu_camera_rotation_from_paired_rotations():
     imu_errors = [rotation_angle_deg(R_G_imu[s].T @ R_G_W @ R_true_wi[k]) for k, s in enumerate(nearest)]
     rms = lambda e: float(np.sqrt(np.mean(np.square(e))))  # noqa: E731
     assert rms(cw_errors) <= rms(imu_errors) + 0.2, (rms(cw_errors), rms(imu_errors))
+
+
+@pytest.mark.parametrize('convention', POSE_CONVENTIONS)
+def test_imu_camera_rotation_from_poses_in_either_convention(convention):
+    """The same camera poses given as the camera in the world or as the world (a fixed target) in the camera."""
+    scenario, series, vision, R_G_imu, bias = _walk_with_ekf()
+    stamps = np.array(sorted(R_G_imu))
+    poses = (vision.T_world_camera if convention == 'camera-in-world'
+             else np.array([invert_transform(T) for T in vision.T_world_camera]))
+    result = align_imu_camera_poses(stamps, series.gyro, np.array([R_G_imu[s] for s in stamps]), bias,
+                                    vision.stamps_ns, poses, convention, step_s=0.3)
+    assert rotation_angle_deg(result.R_CI.T @ scenario.imu.T_camera_imu[:3, :3]) <= 0.2
+    other = next(c for c in POSE_CONVENTIONS if c != convention)
+    wrong = align_imu_camera_poses(stamps, series.gyro, np.array([R_G_imu[s] for s in stamps]), bias,
+                                   vision.stamps_ns, poses, other, step_s=0.3)
+    assert wrong.rms_deg > 5 * result.rms_deg
 
 
 def test_imu_camera_alignment_needs_rotation_about_two_axes():

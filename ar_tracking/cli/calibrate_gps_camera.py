@@ -6,11 +6,9 @@ vision-tracked positions when there are any), and p_world = R p_enu + t is fitte
 RANSAC. A single rotation hides a drifting heading, so the yaw is also fitted per time
 segment: a spread above ``--drift-threshold-deg`` is reported as heading drift.
 """
-import sys
-
 import numpy as np
 
-from ar_tracking.cli.main import number, png_path, print_json
+from ar_tracking.cli.main import number, png_path, print_json, warn
 from ar_tracking.errors import ArTrackingError
 from ar_tracking.fusion.alignment import align_gps, heading_drift
 from ar_tracking.fusion.bag_replay import fuse_bag
@@ -131,6 +129,5 @@ def run(args) -> int:
         print(f'single rotation over all pairs: rms {document["single_rotation_all_pairs"]["rms_m"]:.3f} m')
         print(f'segment yaws {drift.to_dict()["segment_yaw_deg"]} deg, spread {drift.drift_deg:.2f} deg')
         if 'warning' in document:
-            # With the other warnings and the progress, on stderr: stdout is the result.
-            print(f'warning: {document["warning"]}', file=sys.stderr)
+            warn(args, document['warning'])
     return 0

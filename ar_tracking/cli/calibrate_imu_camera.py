@@ -13,11 +13,11 @@ import numpy as np
 from tqdm import tqdm
 
 from ar_tracking.bag import open_bag
-from ar_tracking.cli.main import number, print_json
+from ar_tracking.cli.main import number, print_json, warn
 from ar_tracking.errors import ArTrackingError
-from ar_tracking.fusion.alignment import align_imu_camera, gyro_rotations
+from ar_tracking.fusion.alignment import POSE_CONVENTIONS, align_imu_camera_poses
 from ar_tracking.fusion.imu_ekf import ImuEkf, ImuEkfConfig
-from ar_tracking.geometry.transforms import invert_transform, matrix_to_quat_xyzw, quat_xyzw_to_matrix, rpy_from_matrix
+from ar_tracking.geometry.transforms import matrix_to_quat_xyzw, quat_xyzw_to_matrix, rpy_from_matrix
 from msg_adapters.imu import imu_to_sample
 from msg_adapters.pose import pose_stamped_to_pose, pose_with_covariance_to_pose
 
@@ -25,7 +25,6 @@ POSE_READERS = {'geometry_msgs/msg/PoseStamped': pose_stamped_to_pose,
                 'geometry_msgs/msg/PoseWithCovarianceStamped': pose_with_covariance_to_pose}
 
 
-CONVENTIONS = ('target-in-camera', 'camera-in-world')
 # Above this RMS the poses do not fit one R_CI. On the 20 s simulator walk a consistent fit leaves
 # 0.07 deg (mocap) and 0.51 deg (15 Hz poses with 0.2 deg noise per axis); the same poses read in the
 # wrong convention leave 2.2-2.3 deg.
@@ -38,7 +37,7 @@ def add_arguments(parser) -> None:
     parser.add_argument('--pose-topic', required=True,
                         help='PoseStamped or PoseWithCovarianceStamped: a target in the camera, or the camera '
                              'in a fixed frame (see --convention)')
-    parser.add_argument('--convention', choices=CONVENTIONS, default='target-in-camera',
+    parser.add_argument('--convention', choices=POSE_CONVENTIONS, default='target-in-camera',
                         help='what the pose topic gives (default target-in-camera, as the trackers publish)')
     parser.add_argument('--step-s', type=number(0, low_open=True), default=0.3,
                         help='time between the two poses of a relative rotation, s (default 0.3)')
@@ -85,18 +84,6 @@ def read_streams(path, imu_topic: str, pose_topic: str, rate_hz: float):
             np.array(pose_stamps), np.array(poses), rejected)
 
 
-def fit_r_ci(imu_stamps, gyro, R_GI, bias, pose_stamps, poses, convention: str, step_s: float):
-    """align_imu_camera on poses read in ``convention``; IMU arrays sorted by stamp, poses inside them."""
-    # The world of target-in-camera poses is the (fixed) target frame: T_target_camera.
-    T_world_camera = np.array([invert_transform(T) for T in poses]) if convention == 'target-in-camera' else poses
-    nearest = np.clip(np.searchsorted(imu_stamps, pose_stamps), 1, len(imu_stamps) - 1)
-    nearest -= (pose_stamps - imu_stamps[nearest - 1]) < (imu_stamps[nearest] - pose_stamps)
-    chain = gyro_rotations(imu_stamps, gyro, bias, pose_stamps)
-    pose_period_s = float(np.median(np.diff(pose_stamps))) * 1e-9
-    step = max(1, int(round(step_s / pose_period_s)))
-    return align_imu_camera(T_world_camera[:, :3, :3], R_GI[nearest], step=step, R_imu_relative=chain)
-
-
 def run(args) -> int:
     imu_stamps, gyro, R_GI, bias, pose_stamps, poses, rejected = read_streams(
         args.bag, args.imu_topic, args.pose_topic, args.rate_hz)
@@ -104,7 +91,7 @@ def run(args) -> int:
     imu_stamps, gyro, R_GI = imu_stamps[order], gyro[order], R_GI[order]
     inside = (pose_stamps >= imu_stamps[0]) & (pose_stamps <= imu_stamps[-1])
     streams = (imu_stamps, gyro, R_GI, bias, pose_stamps[inside], poses[inside])
-    result = fit_r_ci(*streams, args.convention, args.step_s)
+    result = align_imu_camera_poses(*streams, args.convention, args.step_s)
     document = {
         'R_CI': result.R_CI.round(9).tolist(),
         'R_CI_quat_xyzw': matrix_to_quat_xyzw(result.R_CI).round(9).tolist(),
@@ -118,14 +105,14 @@ def run(args) -> int:
         'gyro_bias_rad_s': bias.round(6).tolist(),
     }
     if result.rms_deg > CONSISTENT_RESIDUAL_DEG:
-        other = next(c for c in CONVENTIONS if c != args.convention)
-        other_rms = fit_r_ci(*streams, other, args.step_s).rms_deg
+        other = next(c for c in POSE_CONVENTIONS if c != args.convention)
+        other_rms = align_imu_camera_poses(*streams, other, args.step_s).rms_deg
         cause = (f'--convention {other} gives {other_rms:.2f} deg: is {args.pose_topic} {other}?'
                  if other_rms < result.rms_deg else
                  f'--convention {other} gives {other_rms:.2f} deg, no better: noisy poses or mismatched stamps?')
         document['warning'] = (f'residual {result.rms_deg:.2f} deg RMS, far above a consistent fit '
                                f'(< {CONSISTENT_RESIDUAL_DEG:g} deg); {cause}')
-        print(f'ar-tracking calibrate: warning: {document["warning"]}', file=sys.stderr)
+        warn(args, document['warning'])
     if args.json:
         print_json(document)
     else:

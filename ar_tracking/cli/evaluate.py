@@ -2,7 +2,7 @@
 import sys
 from pathlib import Path
 
-from ar_tracking.cli.main import number, print_json
+from ar_tracking.cli.main import number, print_json, warn
 from ar_tracking.evaluation.metrics import evaluate
 from ar_tracking.evaluation.trajectory import TrajectoryError, read_euroc, read_tum
 
@@ -38,11 +38,11 @@ def _load(args, option, path, topic):
     return READERS[args.format](path)
 
 
-def _warn_degenerate(document, what: str) -> None:
+def _warn_degenerate(args, document, what: str) -> None:
     if document['alignment_degenerate']:
-        print(f'ar-tracking evaluate: warning: {what}the positions lie near one straight line, so the '
-              f'{document["alignment"]["mode"]} alignment\'s rotation about it is fitted to noise and rotation_deg '
-              f'is not meaningful; use --align none', file=sys.stderr)
+        warn(args, f'{what}the positions lie near one straight line, so the {document["alignment"]["mode"]} '
+                   f'alignment\'s rotation about it is fitted to noise and rotation_deg is not meaningful; use '
+                   f'--align none')
 
 
 def run(args) -> int:
@@ -56,9 +56,9 @@ def run(args) -> int:
     if args.min_score is not None:
         document['filtered'] = {'min_score': args.min_score,
                                 **evaluate(estimate, truth, min_score=args.min_score, **options).to_json()}
-    _warn_degenerate(document, '')
+    _warn_degenerate(args, document, '')
     if 'filtered' in document:
-        _warn_degenerate(document['filtered'], f'score >= {args.min_score:g}: ')
+        _warn_degenerate(args, document['filtered'], f'score >= {args.min_score:g}: ')
     if args.plots:
         from ar_tracking.evaluation.plots import plot_evaluation
         document['plots'] = [str(p) for p in plot_evaluation(result, args.plots, title=estimate.name)]

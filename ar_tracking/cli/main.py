@@ -135,6 +135,11 @@ def png_path(text: str) -> str:
     return output_file(text)
 
 
+def warn(args, message: str) -> None:
+    """One warning line on stderr, named as the subcommand's errors are: stdout is the result."""
+    print(f'{args._parser.prog}: warning: {message}', file=sys.stderr)
+
+
 def print_json(document) -> None:
     """The one JSON document a --json run prints on stdout."""
     json.dump(document, sys.stdout, indent=2, allow_nan=False)

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ar_tracking.fusion import FusionInputError
-from ar_tracking.geometry.transforms import matrix_to_rotvec, rotvec_to_matrix
+from ar_tracking.geometry.transforms import invert_transform, matrix_to_rotvec, rotvec_to_matrix
 
 
 def kabsch(src: np.ndarray, dst: np.ndarray, weights=None, yaw_only: bool = False) -> np.ndarray:
@@ -260,6 +260,27 @@ def align_imu_camera(R_world_camera, R_G_imu, step: int = 1, min_angle_deg: floa
     residual = np.linalg.norm(axes_i @ R_CI.T - axes_c, axis=1)
     R_WG = chordal_mean([R_WC[k] @ R_CI @ R_GI[k].T for k in range(len(R_WC))])
     return RotationAlignment(R_CI, R_WG.T, float(np.degrees(np.sqrt(np.mean(residual**2)))), len(axes_c))
+
+
+# What a pose topic gives: a target seen by the camera (T_camera_target, as the trackers publish), or the
+# camera in a fixed frame (T_world_camera, as motion capture does).
+POSE_CONVENTIONS = ('target-in-camera', 'camera-in-world')
+
+
+def align_imu_camera_poses(imu_stamps_ns, gyro, R_G_imu, gyro_bias, pose_stamps_ns, poses, convention: str,
+                           step_s: float) -> RotationAlignment:
+    """``align_imu_camera`` on 4x4 poses read in ``convention``, each paired with the IMU orientation nearest in
+    time and the gyro chain between; IMU arrays sorted by stamp, pose stamps within them, relative rotations
+    ``step_s`` apart."""
+    # The world of target-in-camera poses is the (fixed) target frame: T_target_camera.
+    T_world_camera = np.array([invert_transform(T) for T in poses]) if convention == 'target-in-camera' else poses
+    nearest = np.clip(np.searchsorted(imu_stamps_ns, pose_stamps_ns), 1, len(imu_stamps_ns) - 1)
+    nearest -= (pose_stamps_ns - imu_stamps_ns[nearest - 1]) < (imu_stamps_ns[nearest] - pose_stamps_ns)
+    chain = gyro_rotations(imu_stamps_ns, gyro, gyro_bias, pose_stamps_ns)
+    pose_period_s = float(np.median(np.diff(pose_stamps_ns))) * 1e-9
+    step = max(1, int(round(step_s / pose_period_s)))
+    return align_imu_camera(np.asarray(T_world_camera)[:, :3, :3], np.asarray(R_G_imu)[nearest], step=step,
+                            R_imu_relative=chain)
 
 
 def imu_camera_from_target(T_CW: np.ndarray, T_WT: np.ndarray, T_TI: np.ndarray) -> np.ndarray:
