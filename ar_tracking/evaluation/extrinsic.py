@@ -166,7 +166,7 @@ def calibrate_mocap_extrinsic(camera: CameraModel, board_points, views, initial=
     if after.mean() > MAX_MEAN_CORNER_ERROR_PX:
         raise ExtrinsicError(f'the fit does not explain the corners: mean corner error {after.mean():.2f} px '
                              f'after it (> {MAX_MEAN_CORNER_ERROR_PX:g} px; the detector gives ~0.1 px); likely '
-                             f'a wrong board size (--square in metres, --cols, --rows), the wrong mocap body for the '
+                             f'a wrong board (square side, in metres, or corner counts), the wrong mocap body for the '
                              f'board, or a board not rigid with {body}')
     return ExtrinsicResult(T_camera_mocap=X, T_body_board=Y, mean_error_before_px=float(before.mean()),
                            mean_error_after_px=float(after.mean()), per_view_error_px=after, views=len(views))
