@@ -4,7 +4,8 @@ Prints: tracking frames/s at 640x480 for a ~500-triangle model on one core; dete
 over +-30 deg longitude/latitude, full roll, 0.8-2.5 m (target <= 0.3 s), how many random
 poses it finds (translation within 1 % of the distance; rotation error up to the subject's
 symmetries), on how many it reports a wrong pose instead, and how many frames without the
-object it wrongly reports a pose in. Detection is judged at the score the node and track-model
+object it wrongly reports a pose in; and the node's tracker from the same poses, moving: how often it locks
+and how many tracked frames are off. Detection is judged at the score the node and track-model
 demand (DETECT_MIN_SCORE) and, for comparison, at the Detector's own default. And OpenCV
 matchTemplate over the same views, rotations and scales as the baseline, with the ratio.
 Threads are pinned to one (OpenCV, BLAS) and times are CPU times of this process, so other
@@ -26,7 +27,8 @@ import numpy as np  # noqa: E402
 import trimesh  # noqa: E402
 
 from ar_tracking.camera.model import CameraModel  # noqa: E402
-from ar_tracking.geometry.transforms import make_transform, matrix_from_rpy, rotation_angle_deg  # noqa: E402
+from ar_tracking.geometry.transforms import (make_transform, matrix_from_rpy, rotation_angle_deg,  # noqa: E402
+                                             rotvec_to_matrix)
 from ar_tracking.markerless.detect import DETECT_MIN_SCORE, Detector, PoseRange, train  # noqa: E402
 from ar_tracking.markerless.model import load_object_model  # noqa: E402
 from ar_tracking.markerless.refine import edge_pyramid  # noqa: E402
@@ -71,12 +73,13 @@ def random_pose(rng: np.random.Generator) -> np.ndarray:
 
 
 def detection_trials(model, detector, background, trials: int = 10):
-    """Median CPU s, poses found, wrong poses reported, the found ones' rotation errors (deg) and the scenes,
-    over random poses of the range."""
+    """Median CPU s, poses found, wrong poses reported, the found ones' rotation errors (deg), the scenes and
+    their poses, over random poses of the range."""
     rng = np.random.default_rng(1)
-    cpu, found, wrong, rotation_errors, scenes = [], 0, 0, [], []
+    cpu, found, wrong, rotation_errors, scenes, poses = [], 0, 0, [], [], []
     for _ in range(trials):
         T = random_pose(rng)
+        poses.append(T)
         d = T[2, 3]
         frame = render_frame(CAMERA, [SceneObject(model.vertices, model.faces, T)], background, rng=rng)
         scenes.append(frame)
@@ -91,7 +94,35 @@ def detection_trials(model, detector, background, trials: int = 10):
                                        for S in SYMMETRIES[model.name]))
         else:
             wrong += 1
-    return float(np.median(cpu)), found, wrong, rotation_errors, scenes
+    return float(np.median(cpu)), found, wrong, rotation_errors, scenes, poses
+
+
+def tracking_trials(model, detector, background, poses: list, frames: int = 20):
+    """What the node does from ``poses``, each then moving 1.5 mm and 0.3 deg a frame (a random
+    direction and axis): the tracker detects, confirms and tracks. Sequences locked (any frame tracked), the
+    median frame of the first lock, frames tracked, and of them the frames and the sequences tracked more than
+    1 % of the distance off."""
+    rng = np.random.default_rng(2)
+    locked, first_locks, tracked, off, sequences_off = 0, [], 0, 0, 0
+    for T in poses:
+        axis, step = rng.normal(size=3), rng.normal(size=3)
+        dR = rotvec_to_matrix(np.radians(0.3) * axis / np.linalg.norm(axis))
+        step *= 0.0015 / np.linalg.norm(step)
+        tracker = ObjectTracker(model, CAMERA, detector)
+        tracked_here, off_here = [], 0
+        for k in range(frames):
+            frame = render_frame(CAMERA, [SceneObject(model.vertices, model.faces, T)], background, rng=rng)
+            state = tracker.update(edge_pyramid(frame))
+            if state.state == 'tracking':
+                tracked_here.append(k)
+                off_here += np.linalg.norm(state.T_camera_model[:3, 3] - T[:3, 3]) > 0.01 * T[2, 3]
+            T = make_transform(dR @ T[:3, :3], T[:3, 3] + step)
+        locked += bool(tracked_here)
+        first_locks += tracked_here[:1]
+        tracked += len(tracked_here)
+        off += int(off_here)
+        sequences_off += off_here > 0
+    return locked, (float(np.median(first_locks)) if first_locks else float('nan')), tracked, off, sequences_off
 
 
 def false_detections(detector, frames: int = 10) -> int:
@@ -144,16 +175,20 @@ def main():
         detector.detect(edge_pyramid(frames[0]))   # the timed trials start with the kernels compiled
         print(f'training {subject.name}: {len(shape.views)} views -> {detector.n_templates} templates in '
               f'{clock.cpu:.2f} s CPU')
-        detect_s, found, wrong, rotation_errors, scenes = detection_trials(subject, detector, background, trials)
+        detect_s, found, wrong, rotation_errors, scenes, poses = detection_trials(subject, detector, background, trials)
         print(f'detection of {subject.name} over the full range, min score {DETECT_MIN_SCORE:g} (the node\'s): '
               f'median {detect_s:.3f} s CPU per image (target <= 0.3 s); {found}/{trials} found within 1 % of the '
               f'distance, {wrong} wrong poses, {trials - found - wrong} no pose; rotation error of those found '
               f'median {np.median(rotation_errors):.1f} deg, max {np.max(rotation_errors):.1f} deg; '
               f'{false_detections(detector, trials)}/{trials} frames without the object give a pose')
+        locked, first_lock, tracked, off, sequences_off = tracking_trials(subject, detector, background, poses)
+        print(f'  the node\'s tracker on those poses moving 1.5 mm and 0.3 deg a frame, 20 frames: {locked}/{trials} '
+              f'locked (first lock median frame {first_lock:.0f}, the first is 0); {tracked} frames tracked, '
+              f'{off} of them more than 1 % of the distance off, in {sequences_off} of the sequences')
         for label, other in (('min score 0.5 (the Detector\'s default)', Detector(subject, CAMERA, shape)),
                              (f'effort thorough (twice the matches at every stage), min score {DETECT_MIN_SCORE:g}',
                               Detector(subject, CAMERA, shape, DETECT_MIN_SCORE, effort='thorough'))):
-            other_s, other_found, other_wrong, _, _ = detection_trials(subject, other, background, trials)
+            other_s, other_found, other_wrong, *_ = detection_trials(subject, other, background, trials)
             print(f'  {label}: median {other_s:.3f} s CPU, {other_found}/{trials} found, {other_wrong} wrong poses')
 
     # Baseline (on the last subject, the box): matchTemplate of each trained view's edge template on the Canny
