@@ -56,6 +56,20 @@ def test_a_missing_file_or_folder_is_refused_at_start(tmp_path, source, kind, re
     assert str(error.value) == f'{path}: {reason.format(tmp=tmp_path)}'
 
 
+# A video file OpenCV cannot open was retried forever too, warning on every attempt.
+@pytest.mark.parametrize('name, content', [
+    ('notes.avi', b'this is no video'),
+    ('empty.mp4', b''),
+    ('frame.mkv', bytes(range(256)) * 64),
+])
+def test_a_video_file_opencv_cannot_open_is_refused_at_start(tmp_path, name, content):
+    path = tmp_path / name
+    path.write_bytes(content)
+    with pytest.raises(CaptureError) as error:
+        make_source(str(path), 'auto')
+    assert str(error.value) == f'{path}: not a video file OpenCV can open'
+
+
 def test_an_absent_device_is_kept_and_every_open_attempt_counts(tmp_path):
     clock = Clock()
     capture = Capture(make_source('/dev/video_not_plugged_in', 'device'), requested_fps=10.0,

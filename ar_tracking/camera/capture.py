@@ -130,10 +130,17 @@ class ImageFolderSource:
 
 
 def _check_exists(source: str, kind: str) -> None:
-    """A file or folder missing at start is a typo in the configuration: unlike a device, which may be
-    plugged in later, it is refused rather than retried forever. (Removed later, it is a lost source.)"""
-    if kind == 'video' and not os.path.isfile(source):
-        raise CaptureError(f'{source}: video file not found')
+    """A file or folder missing at start is a typo in the configuration, and so is a video file that OpenCV
+    cannot open (not a video, or one of a codec this build lacks): unlike a device, which may be plugged in
+    later, each is refused rather than retried forever. (Removed later, it is a lost source.)"""
+    if kind == 'video':
+        if not os.path.isfile(source):
+            raise CaptureError(f'{source}: video file not found')
+        cap = cv2.VideoCapture(source)
+        opened = cap.isOpened()
+        cap.release()
+        if not opened:
+            raise CaptureError(f'{source}: not a video file OpenCV can open')
     if kind != 'images':
         return
     if glob.has_magic(source):
