@@ -5,6 +5,15 @@ class ArTrackingError(ValueError):
     """Bad input or configuration; the message says what is wrong and where."""
 
 
+def nearest_name(name, known, listing: str) -> str:
+    """The hint for a ``name`` that is none of ``known`` (a misspelt key, parameter or topic): "did you mean
+    'x'?" for the nearest known name, else ``listing`` followed by every known name."""
+    import difflib
+    names = sorted(map(str, known))
+    close = difflib.get_close_matches(str(name), names, n=1)
+    return f'did you mean {close[0]!r}?' if close else f'{listing}: {", ".join(names) or "none"}'
+
+
 def read_yaml(path, error: type = ArTrackingError, what: str = 'file'):
     """The YAML document at ``path``; an unreadable or malformed file is one ``error`` naming it."""
     from pathlib import Path

@@ -100,7 +100,7 @@ BAD_PLAY = [
     ('QoS override of a misspelt topic', {'qos.yaml': '/chater: {reliability: best_effort}\n'},
      ['--qos-profile-overrides-path', '{tmp}/qos.yaml'],
      'ar-tracking bag play: error: {tmp}/qos.yaml: QoS overrides: topic /chater is not in the bag {tmp}/bag; '
-     'did you mean /chatter?'),
+     "did you mean '/chatter'?"),
     # Played from beyond its end, the bag published nothing and exited 0.
     ('start offset beyond the end', {}, ['--start-offset', '100'],
      'ar-tracking bag play: error: start offset 100 s is at or beyond the end of the bag, which lasts 2.000 s'),

@@ -1,7 +1,8 @@
-"""The shared YAML reader: every file it cannot take is one line naming the file and what is wrong."""
+"""The shared YAML reader: every file it cannot take is one line naming the file and what is wrong; and the
+hint for a misspelt name."""
 import pytest
 
-from ar_tracking.errors import ArTrackingError, read_yaml
+from ar_tracking.errors import ArTrackingError, nearest_name, read_yaml
 
 BAD_FILES = [
     # (what is wrong, file content, the error after "PATH: ")
@@ -25,3 +26,14 @@ def test_a_file_that_is_not_yaml_is_one_line(tmp_path, what, content, message):
     with pytest.raises(ArTrackingError) as info:
         read_yaml(path, what='parameter file')
     assert str(info.value) == f'{path}: {message}'
+
+
+@pytest.mark.parametrize('name, known, hint', [
+    ('qos_dept', ['reliable', 'qos_depth'], "did you mean 'qos_depth'?"),
+    ('/chater', ['/chatter', '/imu'], "did you mean '/chatter'?"),
+    ('frame_rate_hz', ['qos_depth', 'reliable'], 'known: qos_depth, reliable'),
+    ('anything', [], 'known: none'),
+    (3, [1, 2, 'seed'], 'known: 1, 2, seed'),   # YAML keys need not be strings
+])
+def test_nearest_name(name, known, hint):
+    assert nearest_name(name, known, 'known') == hint

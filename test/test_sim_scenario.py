@@ -134,7 +134,7 @@ BAD_INPUTS = [
      'objects[1].pose.rpy', "did you mean 'rpy_deg'"),
     ('misspelt occluder key', lambda t, d: t.replace('count: 3', 'cuont: 3'), 'occluders[0].cuont', "did you mean 'count'"),
     ('misspelt waypoint key', lambda t, d: t.replace('{t_s: 2, position', '{t_s: 2, lok_at: [0, 0, 0], position'),
-     'camera.trajectory.waypoints', "unknown key 'lok_at'"),
+     'camera.trajectory.waypoints', "unknown key 'lok_at'; did you mean 'look_at'?"),
     # PyYAML's own message spans four lines, quoting the text with a caret under the column.
     ('YAML syntax error', lambda t, d: t.replace('rate_hz: 5', 'rate_hz: 5: 6'),
      'not valid YAML: line 6, column 13', 'mapping values are not allowed here'),

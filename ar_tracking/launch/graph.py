@@ -14,7 +14,6 @@
 A mistake (unknown key, executable or parameter, missing or malformed parameter file, invalid or
 duplicate name) is one GraphError naming the graph file and the node, raised before any node starts.
 """
-import difflib
 import importlib.metadata
 import importlib.util
 import math
@@ -24,7 +23,7 @@ from pathlib import Path
 
 import yaml
 
-from ar_tracking.errors import ArTrackingError, read_yaml
+from ar_tracking.errors import ArTrackingError, nearest_name, read_yaml
 from ar_tracking.resources import data_path
 
 NODE_KEYS = {'executable', 'name', 'namespace', 'param_files', 'parameters', 'remaps', 'respawn', 'respawn_delay'}
@@ -251,8 +250,7 @@ def _check_names(executable: Executable, names, where: str) -> None:
     known = node_parameters(executable)
     for key in () if known is None else names:
         if key not in known:
-            close = difflib.get_close_matches(key, sorted(known), n=1)
-            hint = f'did you mean {close[0]!r}?' if close else f'known to {executable.name}: {", ".join(sorted(known))}'
+            hint = nearest_name(key, known, f'known to {executable.name}')
             raise GraphError(f'{where}: unknown parameter {key!r}; {hint}')
 
 

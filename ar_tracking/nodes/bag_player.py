@@ -4,7 +4,6 @@ Timing comes from the pure ``PlaybackClock``; with ``rate`` 0 the player publish
 as the subscribers take the messages: every publisher is reliable and each message waits
 for the acknowledgement of every matched reliable subscription before the next goes out.
 """
-import difflib
 import os
 import tempfile
 import time
@@ -18,7 +17,7 @@ from rosbags.interfaces import Qos, QosReliability
 
 from ar_tracking.bag import BagError, common_qos, open_bag, qos_from_dict
 from ar_tracking.bag.playback import MAX_RATE, PlaybackClock, select_topics, time_window
-from ar_tracking.errors import read_yaml
+from ar_tracking.errors import nearest_name, read_yaml
 from ar_tracking.nodes.common import DiagnosedNode, declare, run_node
 from msg_adapters.factory import rclpy_class
 from msg_adapters.time import ns_to_clock
@@ -91,9 +90,8 @@ def load_qos_overrides(path: str, bag) -> dict:
     for topic in overrides:
         if topic not in names:
             # A misspelt topic would leave the recorded profile in place without a word.
-            nearest = difflib.get_close_matches(str(topic), names, n=1)
-            hint = f'did you mean {nearest[0]}?' if nearest else f'it has {", ".join(names) or "no topics"}'
-            raise BagError(f'{path}: QoS overrides: topic {topic} is not in the bag {bag.path}; {hint}')
+            raise BagError(f'{path}: QoS overrides: topic {topic} is not in the bag {bag.path}; '
+                           f'{nearest_name(topic, names, "its topics")}')
     return overrides
 
 

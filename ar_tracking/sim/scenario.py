@@ -10,7 +10,6 @@ Example (render frames in memory, no ROS)::
 
 Every error is a ScenarioError naming the file and the key (``objects[1].dictionary``).
 """
-import difflib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -18,7 +17,7 @@ import cv2
 import numpy as np
 
 from ar_tracking.camera.model import CameraModel, CameraModelError, load_camera_yaml
-from ar_tracking.errors import ArTrackingError, parse_yaml, read_yaml
+from ar_tracking.errors import ArTrackingError, nearest_name, parse_yaml, read_yaml
 from ar_tracking.geometry.transforms import invert_transform, make_transform, matrix_from_rpy, transform_points
 from ar_tracking.meshes import Mesh, load_mesh, mesh_from_arrays
 from ar_tracking.render.textures import (PlanarTexture, charuco_board, charuco_texture, chessboard_corners_target,
@@ -47,9 +46,7 @@ class _Section:
         a misspelt key would otherwise leave its default in place without a word."""
         for name in self.data:
             if name not in self.asked:
-                close = difflib.get_close_matches(str(name), sorted(map(str, self.asked)), n=1)
-                hint = f'; did you mean {close[0]!r}?' if close else f'; known here: {", ".join(sorted(self.asked))}'
-                self.fail(name, f'unknown key{hint}')
+                self.fail(name, f'unknown key; {nearest_name(name, self.asked, "known here")}')
         for child in self.children:
             child.check_keys()
 

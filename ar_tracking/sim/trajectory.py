@@ -18,7 +18,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation, RotationSpline
 
-from ar_tracking.errors import ArTrackingError
+from ar_tracking.errors import ArTrackingError, nearest_name
 from ar_tracking.geometry.transforms import matrix_from_rpy, quat_xyzw_to_matrix
 
 
@@ -90,7 +90,8 @@ class Trajectory:
                 raise TrajectoryError(f'waypoint {k}: needs t_s and position')
             unknown = sorted(set(map(str, wp)) - set(WAYPOINT_KEYS))
             if unknown:
-                raise TrajectoryError(f'waypoint {k}: unknown key {unknown[0]!r} (a waypoint takes {", ".join(WAYPOINT_KEYS)})')
+                raise TrajectoryError(f'waypoint {k}: unknown key {unknown[0]!r}; '
+                                      f'{nearest_name(unknown[0], WAYPOINT_KEYS, "a waypoint takes")}')
             times.append(float(wp['t_s']))
             positions.append(_vector(wp['position'], 3, f'waypoint {k} position'))
             try:
