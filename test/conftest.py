@@ -21,6 +21,18 @@ def shared_data() -> Path:
     return SHARED_DATA
 
 
+@pytest.fixture(scope='session')
+def bench_markerless():
+    """The markerless bench's module (bench/ is no package), for its subjects: the thin tool, its camera, its
+    random poses."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location('bench_markerless', REPO / 'bench' / 'bench_markerless.py')
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 @pytest.fixture
 def ros_context():
     """rclpy initialised (default context) in this worker's ROS domain for one test, then shut down.

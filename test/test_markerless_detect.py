@@ -1,5 +1,4 @@
 """Detection over a pose range: a found pose against truth, the cache, and ranges that cannot work."""
-import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +14,6 @@ from ar_tracking.markerless.refine import edge_pyramid
 from ar_tracking.markerless.scenes import Lighting, SceneObject, box_mesh, render_frame, textured_background
 
 CAMERA = CameraModel.from_intrinsics(640, 480, 600.0, 600.0, 319.5, 239.5)
-BENCH = Path(__file__).resolve().parents[1] / 'bench/bench_markerless.py'
 
 
 @pytest.fixture(scope='module')
@@ -142,24 +140,22 @@ def test_best_per_place(scores, pixels, per_place, chosen):
     assert sorted(_best_per_place(np.array(scores), np.array(pixels, float), per_place)) == chosen
 
 
-def test_quick_refinement_stays_on_a_thin_tools_true_pose(tmp_path):
+def test_quick_refinement_stays_on_a_thin_tools_true_pose(tmp_path, bench_markerless):
     """The bench's tool (a handle, a thin shaft, a head) started at its simulator pose: the quick refinement that
     ranks detection candidates must stay there. A 6-DoF pass at level 1, where the shaft's blurred edges barely
     fix tilt and depth, slid it by more than 1 % of the distance in about half the poses."""
-    spec = importlib.util.spec_from_file_location('bench_markerless', BENCH)
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
     path = tmp_path / 'tool.stl'
-    bench.tool_mesh().export(path)
+    bench_markerless.tool_mesh().export(path)
     tool = load_object_model(path, units='m')
-    shape = train(tool, bench.CAMERA, PoseRange(distance_m=(0.8, 2.5), reference_rpy_deg=(30, 30, 0)), progress=False)
-    detector = Detector(tool, bench.CAMERA, shape)
+    camera = bench_markerless.CAMERA
+    shape = train(tool, camera, PoseRange(distance_m=(0.8, 2.5), reference_rpy_deg=(30, 30, 0)), progress=False)
+    detector = Detector(tool, camera, shape)
     rng = np.random.default_rng(7)
-    background = textured_background(bench.CAMERA)
+    background = textured_background(camera)
     kept = 0
     for _ in range(10):
-        T = bench.random_pose(rng)
-        frame = render_frame(bench.CAMERA, [SceneObject(tool.vertices, tool.faces, T)], background, rng=rng)
+        T = bench_markerless.random_pose(rng)
+        frame = render_frame(camera, [SceneObject(tool.vertices, tool.faces, T)], background, rng=rng)
         result = detector._quick(edge_pyramid(frame), T)
         kept += result is not None and np.linalg.norm(result.T_camera_model[:3, 3] - T[:3, 3]) < 0.01 * T[2, 3]
     assert kept >= 8

@@ -10,7 +10,10 @@ import trimesh
 from ar_tracking.camera.model import CameraModel
 from ar_tracking.geometry.transforms import make_transform, matrix_from_rpy, rotation_angle_deg, rotvec_to_matrix
 from ar_tracking.markerless.model import load_object_model
-from ar_tracking.markerless.refine import edge_pyramid, refine_pose
+from ar_tracking.markerless.detect import FINAL_ITERATIONS, FINAL_SCHEDULE
+from ar_tracking.markerless.edges import sample_visible
+from ar_tracking.markerless.refine import (SEPARATION_PX, _limbs, _nearest_edges, edge_pyramid, refine_pose,
+                                           search_edges)
 from ar_tracking.markerless.scenes import (Lighting, SceneObject, box_mesh, occluder_texture, render_frame,
                                            textured_background)
 from ar_tracking.markerless.tracker import ObjectTracker
@@ -176,3 +179,106 @@ def test_distance_of_a_thin_flange_seen_from_afar():
         errors.append(np.linalg.norm(result.T_camera_model[:3, 3]) / np.linalg.norm(T[:3, 3]) - 1)
     print(f'thin flange: distance errors {np.round(np.array(errors) * 100, 2).tolist()} %')
     assert np.median(np.abs(errors)) <= 0.005, errors
+
+
+@pytest.fixture(scope='module')
+def shaft(tmp_path_factory):
+    """A round shaft of the bench tool's radius (12 mm), 0.3 m long along the model's x."""
+    cylinder = trimesh.creation.cylinder(radius=0.012, height=0.3, sections=256)
+    cylinder.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [0, 1, 0]))
+    path = tmp_path_factory.mktemp('models') / 'shaft.stl'
+    cylinder.export(path)
+    return load_object_model(path, units='m')
+
+
+def _limb_edges(model, distance_m, floor, step_only):
+    """The shaft across the image at ``distance_m`` on a plain floor of grey ``floor``, lit by the scenes' default
+    light: per limb sample of its middle, whether it is the dark limb (the lower: its normal faces away from the
+    light, shaded at the ambient's 71), whether an edge was found, and the nearest one's offset into the shaft.
+    ``step_only``: the same for every sample (None: no mask)."""
+    T = make_transform(np.eye(3), [0.0, 0.0, distance_m])
+    frame = render_frame(VGA, [SceneObject(model.vertices, model.faces, T)], np.full((VGA.height, VGA.width), floor,
+                         np.float32), rng=np.random.default_rng(0))
+    samples = sample_visible(model, VGA, T, 3.0)
+    samples = samples.subset(~model.edge_is_crease[samples.edge_index] & (np.abs(samples.pixels[:, 0] - VGA.cx) < 60))
+    offsets, found = search_edges(edge_pyramid(frame)[0], samples, 3,
+                                  step_only=None if step_only is None else np.full(len(samples), step_only))
+    nearest = np.argmin(np.where(found, np.abs(offsets), np.inf), axis=1)
+    rows = np.arange(len(samples))
+    inward = np.sign((VGA.cy - samples.pixels[:, 1]) * samples.normals[:, 1])
+    return samples.pixels[:, 1] > VGA.cy, found[rows, nearest], offsets[rows, nearest] * inward
+
+
+@pytest.mark.parametrize('distance_m, floor', [(1.5, 71.0), (2.0, 71.0), (2.0, 60.0)])
+def test_a_dark_limbs_shading_is_no_edge(shaft, distance_m, floor):
+    """The dark limb of a round shaft on a floor of its own shade shows no contour; the shading ramp inside it
+    peaks 1-2 px in, broader than a step. The full-resolution search for a fit, which marks the limbs' samples
+    step_only, takes none of those peaks, and keeps every edge of the lit limb where it was; unmarked samples
+    are searched as before."""
+    dark, found, inward = _limb_edges(shaft, distance_m, floor, step_only=None)
+    assert np.all(found[dark]) and np.median(inward[dark]) > 1.0
+    _, unmarked_found, unmarked_inward = _limb_edges(shaft, distance_m, floor, step_only=False)
+    np.testing.assert_array_equal(unmarked_found, found)
+    np.testing.assert_array_equal(unmarked_inward, inward)
+    dark, step_found, step_inward = _limb_edges(shaft, distance_m, floor, step_only=True)
+    assert not np.any(step_found[dark] & (step_inward[dark] > 0.5))
+    np.testing.assert_array_equal(step_found[~dark], found[~dark])
+    np.testing.assert_allclose(step_inward[~dark], inward[~dark])
+
+
+def test_a_dark_limbs_contour_against_a_brighter_floor_is_kept(shaft):
+    """Against a floor brighter than its shade the dark limb's contour is a step, and the search for a fit finds
+    it on (almost) every sample as the plain search does."""
+    dark, found, _ = _limb_edges(shaft, 1.5, 120.0, step_only=None)
+    _, step_found, _ = _limb_edges(shaft, 1.5, 120.0, step_only=True)
+    assert np.count_nonzero(step_found[dark]) >= 0.9 * np.count_nonzero(found[dark])
+
+
+def test_distance_of_the_bench_tool_within_half_a_percent(bench_markerless, tmp_path):
+    """The bench's tool (a handle, a 12 mm shaft and a head; grazing light, mid-grey textured floor) at the
+    issue's 1.0, 1.3, 1.5 and 2.0 m in ten random orientations each, refined from the true pose as a detection's
+    last passes do: the median distance error within the issue's 0.5 % at each, and no pose beyond the bench's
+    1 % (found). Fitting the dark limbs' shading ramps, the refinement put the tool up to 1.3 % off at 2 m on
+    these frames (4 % on others)."""
+    path = tmp_path / 'tool.stl'
+    bench_markerless.tool_mesh().export(path)
+    tool = load_object_model(path, units='m')
+    camera = bench_markerless.CAMERA
+    background = textured_background(camera)
+    rng = np.random.default_rng(0)
+    errors = {}
+    for distance_m in (1.0, 1.3, 1.5, 2.0):
+        errors[distance_m] = []
+        for _ in range(10):
+            R = matrix_from_rpy(*np.radians([30 + rng.uniform(-25, 25), 30 + rng.uniform(-25, 25),
+                                             rng.uniform(-180, 180)]))
+            T = make_transform(R, -R @ tool.reference_point + [0.0, 0.0, distance_m])
+            frame = render_frame(camera, [SceneObject(tool.vertices, tool.faces, T)], background, rng=rng)
+            result = refine_pose(tool, camera, edge_pyramid(frame), T, schedule=FINAL_SCHEDULE,
+                                 iterations=FINAL_ITERATIONS)
+            found = result.T_camera_model[:3, :3] @ tool.reference_point + result.T_camera_model[:3, 3]
+            errors[distance_m].append(abs(np.linalg.norm(found) / distance_m - 1))
+    print('bench tool, distance error median / max %: ' + ', '.join(
+        f'{d:g} m {np.median(e) * 100:.3f} / {np.max(e) * 100:.2f}' for d, e in errors.items()))
+    for distance_m, e in errors.items():
+        assert np.median(e) <= 0.005 and np.max(e) <= 0.01, (distance_m, e)
+
+
+def test_fit_statistics_are_of_the_edges_the_fit_takes(shaft):
+    """At the true pose of the shaft 3 m away on a floor of its dark limb's shade, the residual (and with it the
+    covariance) comes from the edges the fit takes: the dark limb's shading ramps, found 1.3-1.5 px inside its
+    contour, count for the score (the shaft is there) but claim nothing on the pose."""
+    T = make_transform(np.eye(3), [0.0, 0.0, 3.0])
+    frame = render_frame(VGA, [SceneObject(shaft.vertices, shaft.faces, T)], np.full((VGA.height, VGA.width), 71.0,
+                         np.float32), rng=np.random.default_rng(0))
+    pyramid = edge_pyramid(frame)
+    result = refine_pose(shaft, VGA, pyramid, T, schedule=())
+    samples = sample_visible(shaft, VGA, T, 3.0, 500, None, SEPARATION_PX)
+    rms = {}
+    for label, step_only in (('every edge', None), ('step-like on the limbs', _limbs(shaft, samples))):
+        offset, _, matched = _nearest_edges(pyramid[0], samples, step_only)
+        rms[label] = float(np.sqrt(np.mean(offset[matched] ** 2)))
+    print(f'shaft at its true pose: score {result.score:.2f}, residual {result.residual_px:.3f} px; RMS of {rms}')
+    assert result.score > 0.9
+    assert result.residual_px == pytest.approx(rms['step-like on the limbs'])
+    assert rms['step-like on the limbs'] < 0.5 * rms['every edge']

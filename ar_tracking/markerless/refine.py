@@ -2,7 +2,8 @@
 
 Each visible model-edge sample searches along its image normal for the strongest image
 gradient whose direction agrees with the normal (polarity-free, so it survives any
-monotonic or non-linear change of illumination), to sub-pixel precision. The pose then
+monotonic or non-linear change of illumination), to sub-pixel precision; on a limb at full resolution only a
+peak as sharp as a step's, which a shading ramp is not (``STEP_SHARPNESS``). The pose then
 minimises the point-to-edge-line distances with Tukey weights re-estimated every
 iteration, so edges hidden by an occluder (their match lands on the occluder's texture)
 stop pulling. Coarse-to-fine over an image pyramid widens the capture range. While tracking, a
@@ -52,12 +53,22 @@ ALL_DOF = np.arange(6)
 # moved was the depth through pairs of model edges closer than the blur, now left out.) Coarser levels
 # (detection, capture range) keep sigma 1.
 FULL_RESOLUTION_SIGMA = 0.5
+# On a limb (the occluding contour of a round side: a model edge that is no crease) a full-resolution gradient
+# peak is taken for the edge only if it is as sharp as a step's through that blur: its normalised curvature
+# (2 c - l - r) / c, which an ideal step gives 0.69-0.99 at any sub-pixel position and direction. Where the round
+# side darkens towards its contour under a grazing light and the contour barely shows against the floor, the
+# peak a limb's samples find is the shading ramp inside it: broader (0.3-0.6) and 1-1.9 px inside the contour
+# (the bench's thin tool at the true poses: 601 of its 1365 limb samples). Those peaks pulled the shaft narrower,
+# and so the tool further, by up to 9 % of the distance. A crease is a step between two faces by the model's
+# own word; the creases the check would drop on the demo's JPEG frames (5-15 % of their samples) are as well
+# placed as the rest, and without them the tool was lost on the demo's far frames.
+STEP_SHARPNESS = 0.6
 # Parallel model edges closer than this (pixels of the level searched) blur into one image edge.
 SEPARATION_PX = 2.5
 # Samples a few pixels apart on one edge share its error (aliasing, texture and shading across it), so the
 # edges tell less than independent residuals would: their information is divided by this. Measured on
 # the demo's tool rendered by the simulator (63 frames, each refined from the previous true pose): median
-# NEES 20.5 of the plain covariance where chi-square with 6 dof has 5.35.
+# NEES 18.8 of the plain covariance (4.7 divided so) where chi-square with 6 dof has 5.35.
 EDGE_ERROR_SHARING = 4.0
 
 
@@ -108,11 +119,13 @@ def to_level(pixels: np.ndarray, scale: float) -> np.ndarray:
     return (pixels + 0.5) * scale - 0.5
 
 
-def search_edges(level: EdgeImage, samples: EdgeSamples, range_px: int, hypotheses: int = 3):
+def search_edges(level: EdgeImage, samples: EdgeSamples, range_px: int, hypotheses: int = 3,
+                 step_only: np.ndarray | None = None):
     """For each sample, the signed offsets (full-resolution px) along its normal to the strongest agreeing edges.
 
     Returns (offsets (S, M), found (S, M) bool), the M strongest local maxima of the
-    gradient along the normal, sub-pixel (parabola), strongest first.
+    gradient along the normal, sub-pixel (parabola), strongest first. For the samples ``step_only`` (S,) marks
+    (full resolution only), a maximum broader than a step's (STEP_SHARPNESS) is no edge.
     """
     k = np.arange(-range_px, range_px + 1, dtype=np.float32)
     base = to_level(samples.pixels, level.scale).astype(np.float32)
@@ -126,6 +139,9 @@ def search_edges(level: EdgeImage, samples: EdgeSamples, range_px: int, hypothes
     valid = (along >= ORIENTATION_COS * mag) & (along >= MIN_GRADIENT)
     peak = np.zeros_like(valid)
     peak[:, 1:-1] = valid[:, 1:-1] & (along[:, 1:-1] >= along[:, :-2]) & (along[:, 1:-1] > along[:, 2:])
+    if step_only is not None:
+        centre = along[:, 1:-1]
+        peak[:, 1:-1] &= (2 * centre - along[:, :-2] - along[:, 2:] >= STEP_SHARPNESS * centre) | ~step_only[:, None]
     strength = np.where(peak, along, -1.0)
     m = min(hypotheses, strength.shape[1])
     best = np.argsort(-strength, axis=1)[:, :m]
@@ -202,7 +218,8 @@ def refine_pose(model: ObjectModel, camera: CameraModel, pyramid: EdgePyramid, T
         samples = sample_visible(model, camera, T, step_px, max_samples, occlusion, SEPARATION_PX / level.scale)
         if len(samples) < 12:
             return None
-        offsets, found = search_edges(level, samples, range_px)
+        offsets, found = search_edges(level, samples, range_px,
+                                      step_only=_limbs(model, samples) if level_index == 0 else None)
         usable = found.any(axis=1)
         if np.count_nonzero(usable) < 12:
             break
@@ -228,7 +245,7 @@ def refine_pose(model: ObjectModel, camera: CameraModel, pyramid: EdgePyramid, T
     samples = sample_visible(model, camera, T, step_px, max_samples, occlusion, SEPARATION_PX)
     if len(samples) < 12:
         return None
-    score, support, false_alarm, residual, H, sigma = _score(camera, pyramid[0], samples, T)
+    score, support, false_alarm, residual, H, sigma = _score(camera, pyramid[0], samples, T, _limbs(model, samples))
     if prior is not None:
         # The posterior: the prior's information with the edges' (none when no edge matched).
         cov = np.linalg.inv(prior.information() + (0 if H is None else H / (EDGE_ERROR_SHARING * sigma ** 2)))
@@ -237,10 +254,15 @@ def refine_pose(model: ObjectModel, camera: CameraModel, pyramid: EdgePyramid, T
     return RefineResult(T, score, len(samples), cov, residual, support, false_alarm)
 
 
-def _nearest_edges(level0: EdgeImage, samples: EdgeSamples):
+def _limbs(model: ObjectModel, samples: EdgeSamples) -> np.ndarray:
+    """(S,) True for the samples on a limb, the occluding contour of a round side."""
+    return ~model.edge_is_crease[samples.edge_index]
+
+
+def _nearest_edges(level0: EdgeImage, samples: EdgeSamples, step_only: np.ndarray | None = None):
     """Per sample, the signed offset to its nearest agreeing edge within 3 px and whether one lies within
-    SCORE_DISTANCE_PX."""
-    offsets, found = search_edges(level0, samples, 3)
+    SCORE_DISTANCE_PX (``search_edges``' ``step_only``)."""
+    offsets, found = search_edges(level0, samples, 3, step_only=step_only)
     nearest = np.argmin(np.where(found, np.abs(offsets), np.inf), axis=1)
     offset = offsets[np.arange(len(samples)), nearest]
     has_edge = found[np.arange(len(samples)), nearest]
@@ -259,16 +281,22 @@ def _chance_rate(level0: EdgeImage, samples: EdgeSamples) -> float:
     return float(np.mean(_nearest_edges(level0, shifted)[2]))
 
 
-def _score(camera, level0: EdgeImage, samples: EdgeSamples, T):
+def _score(camera, level0: EdgeImage, samples: EdgeSamples, T, limbs: np.ndarray):
     """Fraction of samples with an agreeing edge within SCORE_DISTANCE_PX, the support, the false-alarm
-    probability, plus fit statistics."""
+    probability, plus the statistics of the edges a fit takes (on ``limbs``, only those as sharp as a step).
+
+    The score counts a limb's shading ramp too: the object is there. The covariance does not: counting the edges
+    the fit set aside, it claimed what they do not tell, and on the demo, seen down the tool's axis where the
+    limbs of its round flange fix the tilt, the tilt ran away to 19.6 deg in 2 s under a prior that tight.
+    """
     offset, has_edge, matched = _nearest_edges(level0, samples)
     n_matched = int(np.count_nonzero(matched))
     score = float(n_matched) / len(samples)
     false_alarm = float(bdtrc(n_matched - 1, len(samples), _chance_rate(level0, samples)))
     near = has_edge & (np.abs(offset) < SUPPORT_PX)
     support = float(np.sum((1 - (offset[near] / SUPPORT_PX) ** 2) ** 2))
-    if n_matched < 6:
+    offset, _, matched = _nearest_edges(level0, samples, limbs)
+    if np.count_nonzero(matched) < 6:
         return score, support, false_alarm, float('nan'), None, float('nan')
     s = samples.subset(matched)
     r = offset[matched]
