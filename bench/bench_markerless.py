@@ -4,10 +4,12 @@ Prints: tracking frames/s at 640x480 for a ~500-triangle model on one core; dete
 over +-30 deg longitude/latitude, full roll, 0.8-2.5 m (target <= 0.3 s), how many random
 poses it finds (translation within 1 % of the distance; rotation error up to the subject's
 symmetries), on how many it reports a wrong pose instead, and how many frames without the
-object it wrongly reports a pose in; and the node's tracker from the same poses, moving: how often it locks
-and how many tracked frames are off. Detection is judged at the score the node and track-model
-demand (DETECT_MIN_SCORE) and, for comparison, at the Detector's own default. And OpenCV
-matchTemplate over the same views, rotations and scales as the baseline, with the ratio.
+object it wrongly reports a pose in; how many of the same frames, refined from the true pose, end more
+than 1 % of the distance off (what the edges make of the truth); and the node's tracker from the same
+poses, moving: how often it locks and how many tracked frames are off. Detection is judged at the
+score the node and track-model demand (DETECT_MIN_SCORE) and, for comparison, at the Detector's own
+default. And OpenCV matchTemplate over the same views, rotations and scales as the baseline, with the
+ratio.
 Threads are pinned to one (OpenCV, BLAS) and times are CPU times of this process, so other
 load on the machine does not inflate them; wall times are printed beside. The compiled (numba)
 kernels run once before anything is timed: a fresh install compiles them on first use (the time is
@@ -29,9 +31,10 @@ import trimesh  # noqa: E402
 from ar_tracking.camera.model import CameraModel  # noqa: E402
 from ar_tracking.geometry.transforms import (make_transform, matrix_from_rpy, rotation_angle_deg,  # noqa: E402
                                              rotvec_to_matrix)
-from ar_tracking.markerless.detect import DETECT_MIN_SCORE, Detector, PoseRange, train  # noqa: E402
+from ar_tracking.markerless.detect import (DETECT_MIN_SCORE, FINAL_ITERATIONS, FINAL_SCHEDULE, Detector,  # noqa: E402
+                                           PoseRange, train)
 from ar_tracking.markerless.model import load_object_model  # noqa: E402
-from ar_tracking.markerless.refine import edge_pyramid  # noqa: E402
+from ar_tracking.markerless.refine import edge_pyramid, refine_pose  # noqa: E402
 from ar_tracking.markerless.scenes import SceneObject, render_frame, textured_background  # noqa: E402
 from ar_tracking.markerless.tracker import ObjectTracker  # noqa: E402
 
@@ -95,6 +98,17 @@ def detection_trials(model, detector, background, trials: int = 10):
         else:
             wrong += 1
     return float(np.median(cpu)), found, wrong, rotation_errors, scenes, poses
+
+
+def refined_from_truth(model, scenes: list, poses: list) -> tuple:
+    """Each scene refined from its true pose with a detection's last passes: how many end more than 1 % of the
+    distance off, and the worst, % of the distance. What the edges make of the truth, whatever the search."""
+    errors = []
+    for frame, T in zip(scenes, poses):
+        result = refine_pose(model, CAMERA, edge_pyramid(frame), T, schedule=FINAL_SCHEDULE,
+                             iterations=FINAL_ITERATIONS)
+        errors.append(np.linalg.norm(result.T_camera_model[:3, 3] - T[:3, 3]) / T[2, 3] * 100)
+    return int(np.sum(np.array(errors) > 1)), float(np.max(errors))
 
 
 def tracking_trials(model, detector, background, poses: list, frames: int = 20):
@@ -181,6 +195,9 @@ def main():
               f'distance, {wrong} wrong poses, {trials - found - wrong} no pose; rotation error of those found '
               f'median {np.median(rotation_errors):.1f} deg, max {np.max(rotation_errors):.1f} deg; '
               f'{false_detections(detector, trials)}/{trials} frames without the object give a pose')
+        truth_off, truth_worst = refined_from_truth(subject, scenes, poses)
+        print(f'  refined from the true poses: {truth_off}/{trials} end more than 1 % of the distance off (worst '
+              f'{truth_worst:.2f} %)')
         locked, first_lock, tracked, off, sequences_off = tracking_trials(subject, detector, background, poses)
         print(f'  the node\'s tracker on those poses moving 1.5 mm and 0.3 deg a frame, 20 frames: {locked}/{trials} '
               f'locked (first lock median frame {first_lock:.0f}, the first is 0); {tracked} frames tracked, '
