@@ -77,3 +77,33 @@ def test_the_shipped_params_file_lists_every_parameter_the_node_declares(ros_con
     finally:
         node.destroy_node()
     assert sorted(declared) == sorted(section['ros__parameters'])
+
+
+# A node whose spin ends by the context's shutdown (as when rclpy's own SIGINT handler shuts it down) and which,
+# being destroyed, gets the SIGINT whose KeyboardInterrupt reached Python only then.
+_SIGINT_DURING_CLEAN_UP = '''
+import signal
+import rclpy
+from rclpy.node import Node
+from ar_tracking.nodes.common import run_node
+
+class StopsItself(Node):
+    def __init__(self):
+        super().__init__('stops_itself')
+        self.create_timer(0.05, rclpy.try_shutdown)
+
+    def destroy_node(self):
+        signal.raise_signal(signal.SIGINT)
+        super().destroy_node()
+
+print(run_node(StopsItself), rclpy.ok())
+'''
+
+
+@pytest.mark.ros
+def test_a_sigint_during_the_clean_up_is_the_same_stop():
+    """The late KeyboardInterrupt of the SIGINT that stopped the node neither kills it by the signal (exit -2, seen
+    in a respawned relay's exit codes) nor cuts its clean-up short."""
+    result = subprocess.run([sys.executable, '-c', _SIGINT_DURING_CLEAN_UP], capture_output=True, text=True,
+                            timeout=60)
+    assert (result.returncode, result.stdout.split()) == (0, ['0', 'False']), result.stderr

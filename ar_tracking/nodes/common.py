@@ -1,4 +1,5 @@
 """What every node shares: parameters with descriptors, diagnostics, bad-input handling, main()."""
+import signal
 import sys
 from collections import Counter
 
@@ -84,6 +85,15 @@ def run_node(node_class, args=None) -> int:
         reason = f'unknown ROS arguments {exc}' if isinstance(exc, _rclpy.UnknownROSArgsError) else exc
         print(f'{node_class.__name__}: {_one_line(reason)}', file=sys.stderr)
         return 2
+    try:
+        return _spin(node_class)
+    except KeyboardInterrupt:
+        # The stopping SIGINT's own KeyboardInterrupt, come after the spin had ended (``_ignore_sigint``).
+        return 0
+
+
+def _spin(node_class) -> int:
+    """Build the node and spin it; 0 on a stop, 2 on bad configuration. The clean-up always runs."""
     node = None
     try:
         node = node_class()
@@ -100,7 +110,20 @@ def run_node(node_class, args=None) -> int:
         print(f'{node_class.__name__}: {_one_line(exc)}', file=sys.stderr)
         return 2
     finally:
+        _ignore_sigint()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def _ignore_sigint() -> None:
+    """No SIGINT interrupts the clean-up. rclpy's handler shuts the context down, which ends the spin, and chains
+    to Python's, whose KeyboardInterrupt can reach Python only after that, from the same signal: raised in the
+    clean-up, it killed a respawned relay by SIGINT (exit -2) instead of letting it stop cleanly. A stop that
+    hangs still ends by the launcher's SIGTERM."""
+    try:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except KeyboardInterrupt:
+        # Installing a handler first runs the one pending: the late KeyboardInterrupt itself.
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
