@@ -191,14 +191,19 @@ def shaft(tmp_path_factory):
     return load_object_model(path, units='m')
 
 
-def _limb_edges(model, distance_m, floor, step_only):
+def _shaft_scene(model, distance_m, floor):
     """The shaft across the image at ``distance_m`` on a plain floor of grey ``floor``, lit by the scenes' default
-    light: per limb sample of its middle, whether it is the dark limb (the lower: its normal faces away from the
-    light, shaded at the ambient's 71), whether an edge was found, and the nearest one's offset into the shaft.
-    ``step_only``: the same for every sample (None: no mask)."""
+    light: its pose and the frame."""
     T = make_transform(np.eye(3), [0.0, 0.0, distance_m])
-    frame = render_frame(VGA, [SceneObject(model.vertices, model.faces, T)], np.full((VGA.height, VGA.width), floor,
-                         np.float32), rng=np.random.default_rng(0))
+    return T, render_frame(VGA, [SceneObject(model.vertices, model.faces, T)],
+                           np.full((VGA.height, VGA.width), floor, np.float32), rng=np.random.default_rng(0))
+
+
+def _limb_edges(model, distance_m, floor, step_only):
+    """Per limb sample of the middle of the shaft's scene (``_shaft_scene``): whether it is the dark limb (the
+    lower: its normal faces away from the light, shaded at the ambient's 71), whether an edge was found, and the
+    nearest one's offset into the shaft. ``step_only``: the same for every sample (None: no mask)."""
+    T, frame = _shaft_scene(model, distance_m, floor)
     samples = sample_visible(model, VGA, T, 3.0)
     samples = samples.subset(~model.edge_is_crease[samples.edge_index] & (np.abs(samples.pixels[:, 0] - VGA.cx) < 60))
     offsets, found = search_edges(edge_pyramid(frame)[0], samples, 3,
@@ -268,9 +273,7 @@ def test_fit_statistics_are_of_the_edges_the_fit_takes(shaft):
     """At the true pose of the shaft 3 m away on a floor of its dark limb's shade, the residual (and with it the
     covariance) comes from the edges the fit takes: the dark limb's shading ramps, found 1.3-1.5 px inside its
     contour, count for the score (the shaft is there) but claim nothing on the pose."""
-    T = make_transform(np.eye(3), [0.0, 0.0, 3.0])
-    frame = render_frame(VGA, [SceneObject(shaft.vertices, shaft.faces, T)], np.full((VGA.height, VGA.width), 71.0,
-                         np.float32), rng=np.random.default_rng(0))
+    T, frame = _shaft_scene(shaft, 3.0, 71.0)
     pyramid = edge_pyramid(frame)
     result = refine_pose(shaft, VGA, pyramid, T, schedule=())
     samples = sample_visible(shaft, VGA, T, 3.0, 500, None, SEPARATION_PX)

@@ -61,7 +61,7 @@ FULL_RESOLUTION_SIGMA = 0.5
 # (the bench's thin tool at the true poses: 601 of its 1365 limb samples). Those peaks pulled the shaft narrower,
 # and so the tool further, by up to 9 % of the distance. A crease is a step between two faces by the model's
 # own word; the creases the check would drop on the demo's JPEG frames (5-15 % of their samples) are as well
-# placed as the rest, and without them the tool was lost on the demo's far frames.
+# placed as the rest, and without them the demo's far tool was not found until 2.4 s (frame 1 before).
 STEP_SHARPNESS = 0.6
 # Parallel model edges closer than this (pixels of the level searched) blur into one image edge.
 SEPARATION_PX = 2.5
@@ -286,8 +286,8 @@ def _score(camera, level0: EdgeImage, samples: EdgeSamples, T, limbs: np.ndarray
     probability, plus the statistics of the edges a fit takes (on ``limbs``, only those as sharp as a step).
 
     The score counts a limb's shading ramp too: the object is there. The covariance does not: counting the edges
-    the fit set aside, it claimed what they do not tell, and on the demo, seen down the tool's axis where the
-    limbs of its round flange fix the tilt, the tilt ran away to 19.6 deg in 2 s under a prior that tight.
+    the fit set aside, it claimed what they do not tell, and on the demo, seen down the tool's axis, the tracked
+    tilt ran away to 19.6 deg in 2 s under a prior that tight.
     """
     offset, has_edge, matched = _nearest_edges(level0, samples)
     n_matched = int(np.count_nonzero(matched))
