@@ -60,8 +60,8 @@ FULL_RESOLUTION_SIGMA = 0.5
 # peak a limb's samples find is the shading ramp inside it: broader (0.3-0.6) and 1-1.9 px inside the contour
 # (the bench's thin tool at the true poses: 601 of its 1365 limb samples). Those peaks pulled the shaft narrower,
 # and so the tool further, by up to 9 % of the distance. A crease is a step between two faces by the model's
-# own word; the creases the check would drop on the demo's JPEG frames (5-15 % of their samples) are as well
-# placed as the rest, and without them the demo's far tool was not found until 2.4 s (frame 1 before).
+# own word; on the demo's JPEG frames the check would drop 5-15 % of the matched samples, most of them creases as
+# well placed as the rest, and without them the demo's far tool was not found until 2.4 s (frame 1 before).
 STEP_SHARPNESS = 0.6
 # Parallel model edges closer than this (pixels of the level searched) blur into one image edge.
 SEPARATION_PX = 2.5
@@ -295,7 +295,8 @@ def _score(camera, level0: EdgeImage, samples: EdgeSamples, T, limbs: np.ndarray
     false_alarm = float(bdtrc(n_matched - 1, len(samples), _chance_rate(level0, samples)))
     near = has_edge & (np.abs(offset) < SUPPORT_PX)
     support = float(np.sum((1 - (offset[near] / SUPPORT_PX) ** 2) ** 2))
-    offset, _, matched = _nearest_edges(level0, samples, limbs)
+    if limbs.any():
+        offset, _, matched = _nearest_edges(level0, samples, limbs)
     if np.count_nonzero(matched) < 6:
         return score, support, false_alarm, float('nan'), None, float('nan')
     s = samples.subset(matched)
